@@ -1,0 +1,8 @@
+"""mcserver — a real-time motion-cueing server for a six-actuator synergistic motion platform.
+
+The maths follows M. J. Acres, *The development of an algorithm for the control of a six degree
+of freedom motion simulation platform* (Wits, 1985). Frames as the thesis: x forward, y right,
+z down; roll φ about x, pitch θ about y, yaw ψ about z. SI units throughout.
+"""
+
+__version__ = "0.1.0"

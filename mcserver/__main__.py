@@ -1,0 +1,7 @@
+"""``python -m mcserver``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,53 @@
+"""Actuator servo model (thesis §2.7, listing D.3), one per leg.
+
+A linear servo valve (gain kv, m³/s/mA) driven by a position loop (gain k, mA/m) feeds a piston
+of area A with leakage kl and viscous load μ (eq. 2.7-1). The flow q = kv·k·e moves the piston
+at ``ẋ = q/(A + kl·μ/A)``, so the closed loop is first order (eq. 2.7-3) with
+
+    τ = (A + kl·μ/A)/(k·kv)  ≈ 32.9 ms for the thesis's values,
+
+plus a velocity limit (the valve saturates). Each tick is integrated in ``substeps`` exact
+first-order steps, each bounded by the velocity limit, so a lockstep run is reproducible.
+The model rejects non-finite commands (it holds and reports them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import ActuatorConfig
+
+Arr = NDArray[np.float64]
+
+
+class ServoActuators:
+    """``n`` legs following their length commands with the thesis's servo dynamics."""
+
+    def __init__(self, cfg: ActuatorConfig, dt: float, initial: Arr):
+        self.cfg = cfg
+        self.dt = dt
+        self.h = dt / cfg.substeps
+        self.decay = math.exp(-self.h / cfg.time_constant)
+        self.max_step = cfg.max_velocity * self.h
+        self.lengths = np.array(initial, dtype=float)  # m
+        self.velocity = np.zeros_like(self.lengths)  # m/s, mean over the last tick
+        self.rejected = 0  # non-finite commands seen
+
+    def step(self, command: Arr) -> Arr:
+        """Advance one tick towards ``command`` (m); returns the new lengths."""
+        command = np.asarray(command, dtype=float)
+        finite = np.isfinite(command)
+        if not np.all(finite):
+            self.rejected += 1
+            command = np.where(finite, command, self.lengths)
+        start = self.lengths
+        x = start
+        for _ in range(self.cfg.substeps):
+            exact = command + (x - command) * self.decay - x
+            x = x + np.clip(exact, -self.max_step, self.max_step)
+        self.velocity = (x - start) / self.dt
+        self.lengths = x
+        return x.copy()

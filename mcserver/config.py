@@ -1,0 +1,406 @@
+"""Configuration: TOML validated once at the edge into frozen, typed objects.
+
+Every parameter of the cueing chain lives here; the shipped defaults are the thesis's values
+(Acres 1985, §2.9, §3.2, §3.3). Errors name the field, the value and the allowed range:
+``washout.hp_omega[0] (=-1.0) must be in [0.001, 100]``. Unknown keys are errors too, so a typo
+never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from .errors import ConfigError
+
+#: The shipped configuration: the thesis platform and cueing parameters.
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "link-miles.toml"
+
+T = TypeVar("T")
+
+
+def _rng(lo: float, hi: float, shape: tuple[int, ...] = (), doc: str = "") -> dict[str, Any]:
+    return {"range": (lo, hi), "shape": shape, "doc": doc}
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The tick."""
+
+    rate_hz: float = field(default=60.0, metadata=_rng(1.0, 2000.0, doc="tick rate, Hz"))
+
+    @property
+    def dt(self) -> float:
+        """Tick period, s."""
+        return 1.0 / self.rate_hz
+
+
+# Thesis §2.9.1: mounting points in the neutral platform reference frame (NPLATRF), m.
+_THESIS_PM = (
+    (1.126, -1.696, 0.0),
+    (0.906, -1.823, 0.0),
+    (-2.031, -0.127, 0.0),
+    (-2.031, 0.127, 0.0),
+    (0.906, 1.823, 0.0),
+    (1.126, 1.696, 0.0),
+)
+_THESIS_B = (
+    (2.310, -0.165, 2.5),
+    (-1.012, -2.084, 2.5),
+    (-1.298, -1.919, 2.5),
+    (-1.298, 1.919, 2.5),
+    (-1.012, 2.084, 2.5),
+    (2.310, 0.165, 2.5),
+)
+
+
+@dataclass(frozen=True)
+class PlatformConfig:
+    """Geometry (thesis §2.9.1) and the envelope the clamp keeps the platform inside."""
+
+    platform_points: tuple[tuple[float, ...], ...] = field(
+        default=_THESIS_PM, metadata=_rng(-20.0, 20.0, (6, 3), "PM1..PM6 at neutral, m")
+    )
+    base_points: tuple[tuple[float, ...], ...] = field(
+        default=_THESIS_B, metadata=_rng(-20.0, 20.0, (6, 3), "B1..B6, m")
+    )
+    leg_min: float = field(default=2.430, metadata=_rng(0.1, 20.0, doc="shortest leg, m"))
+    leg_max: float = field(default=3.950, metadata=_rng(0.1, 20.0, doc="longest leg, m"))
+    stroke_margin: float = field(
+        default=0.08,
+        metadata=_rng(0.0, 1.0, doc="commands stay this far inside each stroke end, m"),
+    )
+    leg_knee: float = field(
+        default=0.05, metadata=_rng(0.001, 1.0, doc="width of the soft leg saturation, m")
+    )
+    operator_offset: tuple[float, ...] = field(
+        default=(0.0, 0.0, 3.0),
+        metadata=_rng(-20.0, 20.0, (3,), "yd: platform centre from the operator's CP, m"),
+    )
+    pose_low: tuple[float, ...] = field(
+        default=(-1.0, -1.0, -0.8, -0.4, -0.4, -0.55),
+        metadata=_rng(-5.0, 0.0, (6,), "platform pose lower limits, m and rad"),
+    )
+    pose_high: tuple[float, ...] = field(
+        default=(1.0, 1.0, 0.8, 0.4, 0.4, 0.55),
+        metadata=_rng(0.0, 5.0, (6,), "platform pose upper limits, m and rad"),
+    )
+    pose_knee: tuple[float, ...] = field(
+        default=(0.05, 0.05, 0.05, 0.03, 0.03, 0.03),
+        metadata=_rng(1e-4, 1.0, (6,), "width of the soft pose saturation, m and rad"),
+    )
+
+    @property
+    def command_min(self) -> float:
+        """Shortest leg length a command may ask for, m."""
+        return self.leg_min + self.stroke_margin
+
+    @property
+    def command_max(self) -> float:
+        """Longest leg length a command may ask for, m."""
+        return self.leg_max - self.stroke_margin
+
+
+@dataclass(frozen=True)
+class PilotConfig:
+    """Where the pilot sits in the aircraft (thesis §2.3, §2.9.1), fuselage frame from point S."""
+
+    centre_of_rotation: tuple[float, ...] = field(
+        default=(-20.0, 0.0, 0.0), metadata=_rng(-200.0, 200.0, (3,), "crx, m")
+    )
+    centre_of_rotation_rate: tuple[float, ...] = field(
+        default=(0.0, 0.0, 0.0), metadata=_rng(-10.0, 10.0, (3,), "d(crx)/dt, m/s")
+    )
+    centre_of_rotation_accel: tuple[float, ...] = field(
+        default=(0.0, 0.0, 0.0), metadata=_rng(-10.0, 10.0, (3,), "d²(crx)/dt², m/s²")
+    )
+    position: tuple[float, ...] = field(
+        default=(1.5, 0.0, -1.0), metadata=_rng(-200.0, 200.0, (3,), "px, m")
+    )
+
+
+@dataclass(frozen=True)
+class WashoutConfig:
+    """Classical washout of thesis §3.2, per axis (x, y, z) and (roll, pitch, yaw)."""
+
+    hp_omega: tuple[float, ...] = field(
+        default=(0.4, 0.4, 0.4), metadata=_rng(0.001, 100.0, (3,), "specific-force HP ω, rad/s")
+    )
+    hp_zeta: tuple[float, ...] = field(
+        default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "specific-force HP ζ")
+    )
+    kat: tuple[float, ...] = field(
+        default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAT translational gain")
+    )
+    position_omega: tuple[float, ...] = field(
+        default=(1.0, 1.0, 1.0),
+        metadata=_rng(0.001, 100.0, (3,), "position washout ωn, rad/s (eq. 3.2-11)"),
+    )
+    position_zeta: tuple[float, ...] = field(
+        default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "position washout ζ")
+    )
+    position_k: tuple[float, ...] = field(
+        default=(1.0, 1.0, 1.0), metadata=_rng(1e-3, 1e3, (3,), "position washout gain k")
+    )
+    tilt_gain: tuple[float, ...] = field(
+        default=(0.6, 0.6),
+        metadata=_rng(0.0, 2.0, (2,), "KT: roll tilt from sway, pitch tilt from surge"),
+    )
+    tilt_rate_limit_deg_s: float = field(
+        default=3.0, metadata=_rng(0.0, 90.0, doc="tilt rate limit, deg/s; 0 = none (thesis)")
+    )
+    rot_hp_omega: tuple[float, ...] = field(
+        default=(0.4, 0.4, 0.4), metadata=_rng(0.001, 100.0, (3,), "rotational HP ω, rad/s")
+    )
+    rot_hp_zeta: tuple[float, ...] = field(
+        default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "rotational HP ζ")
+    )
+    kar: tuple[float, ...] = field(
+        default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAR rotational gain")
+    )
+    subtract_platform_gravity: bool = field(
+        default=True,
+        metadata={"doc": "subtract the gravity of the platform attitude (without tilt)"},
+    )
+
+
+@dataclass(frozen=True)
+class VestibularConfig:
+    """Sivan & Talwar vestibular models (thesis §3.3), outputs in threshold units."""
+
+    otolith_gain: float = field(default=2.16, metadata=_rng(0.0, 1e3, doc="G0, s²/m"))
+    otolith_a: float = field(default=0.076, metadata=_rng(1e-4, 1e3, doc="a0, rad/s"))
+    otolith_b: float = field(default=0.19, metadata=_rng(1e-4, 1e3, doc="b0, rad/s"))
+    canal_gain: float = field(default=39.51, metadata=_rng(0.0, 1e4, doc="Gs, s/rad"))
+    canal_b: float = field(default=0.169, metadata=_rng(1e-4, 1e3, doc="bs, 1/s"))
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Thesis §2.7/§2.9.2 servo model of one leg, plus a velocity limit."""
+
+    area: float = field(default=0.0025, metadata=_rng(1e-6, 1.0, doc="A, piston area, m²"))
+    current_gain: float = field(default=20.0, metadata=_rng(1e-3, 1e4, doc="k, mA/m"))
+    valve_gain: float = field(default=3.8e-3, metadata=_rng(1e-9, 1.0, doc="kv, m³/s/mA"))
+    leakage: float = field(default=1.5e-11, metadata=_rng(0.0, 1e-3, doc="kl, m³/Pa"))
+    viscosity: float = field(default=10.0, metadata=_rng(0.0, 1e6, doc="μ, N/m"))
+    max_velocity: float = field(default=1.0, metadata=_rng(0.01, 10.0, doc="m/s"))
+    substeps: int = field(default=5, metadata=_rng(1, 1000, doc="integration steps per tick"))
+
+    @property
+    def time_constant(self) -> float:
+        """τ = (A + kl·μ/A)/(k·kv), s (eq. 2.7-3)."""
+        return (self.area + self.leakage * self.viscosity / self.area) / (
+            self.current_gain * self.valve_gain
+        )
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    """Per-leg kinematic limits the jerk-limited smoother (ruckig) enforces."""
+
+    max_velocity: float = field(default=0.6, metadata=_rng(0.01, 10.0, doc="m/s"))
+    max_acceleration: float = field(default=6.0, metadata=_rng(0.1, 100.0, doc="m/s²"))
+    max_jerk: float = field(default=150.0, metadata=_rng(1.0, 1e5, doc="m/s³"))
+    synchronization: str = field(
+        default="time",
+        metadata={
+            "choices": ("time", "phase"),
+            "doc": "ruckig synchronisation: all legs arrive together (time) or also in phase",
+        },
+    )
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """Physical bounds on an aircraft sample; anything outside is rejected."""
+
+    max_accel: float = field(default=100.0, metadata=_rng(1.0, 1e4, doc="|accel|, m/s²"))
+    max_alpha: float = field(default=20.0, metadata=_rng(0.1, 1e4, doc="|alpha|, rad/s²"))
+    max_omega: float = field(default=5.0, metadata=_rng(0.1, 1e3, doc="|omega|, rad/s"))
+    max_pitch: float = field(
+        default=1.4, metadata=_rng(0.1, 1.5607, doc="|pitch| (Euler singularity), rad")
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration, validated."""
+
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    platform: PlatformConfig = field(default_factory=PlatformConfig)
+    pilot: PilotConfig = field(default_factory=PilotConfig)
+    washout: WashoutConfig = field(default_factory=WashoutConfig)
+    vestibular: VestibularConfig = field(default_factory=VestibularConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    input: InputConfig = field(default_factory=InputConfig)
+    #: Where it was loaded from (empty for defaults); the text is embedded in logs.
+    source: str = ""
+    text: str = ""
+
+
+_SECTIONS: dict[str, type] = {
+    "loop": LoopConfig,
+    "platform": PlatformConfig,
+    "pilot": PilotConfig,
+    "washout": WashoutConfig,
+    "vestibular": VestibularConfig,
+    "actuator": ActuatorConfig,
+    "smoother": SmootherConfig,
+    "input": InputConfig,
+}
+
+
+def _fmt(v: Any) -> str:
+    return repr(v) if isinstance(v, str) else str(v)
+
+
+def _check_number(name: str, value: Any, lo: float, hi: float, integer: bool) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name} (={_fmt(value)}) must be a number in [{lo:g}, {hi:g}]")
+    if integer and not (isinstance(value, int) or float(value).is_integer()):
+        raise ConfigError(f"{name} (={_fmt(value)}) must be a whole number in [{lo:g}, {hi:g}]")
+    if not math.isfinite(float(value)) or not lo <= float(value) <= hi:
+        raise ConfigError(f"{name} (={_fmt(value)}) must be in [{lo:g}, {hi:g}]")
+    return int(value) if integer else float(value)
+
+
+def _check_array(name: str, value: Any, shape: tuple[int, ...], lo: float, hi: float) -> Any:
+    if not isinstance(value, list | tuple) or len(value) != shape[0]:
+        raise ConfigError(f"{name} (={_fmt(value)}) must be a list of {shape[0]} values")
+    if len(shape) == 1:
+        return tuple(
+            float(_check_number(f"{name}[{i}]", v, lo, hi, False)) for i, v in enumerate(value)
+        )
+    return tuple(_check_array(f"{name}[{i}]", v, shape[1:], lo, hi) for i, v in enumerate(value))
+
+
+def _build_section(cls: type[T], name: str, table: Any) -> T:
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{name}] must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{name}.{unknown[0]} is not a known setting (known: {', '.join(sorted(fields))})"
+        )
+    values: dict[str, Any] = {}
+    for key, raw in table.items():
+        f = fields[key]
+        full = f"{name}.{key}"
+        meta = f.metadata
+        if "choices" in meta:
+            if raw not in meta["choices"]:
+                raise ConfigError(f"{full} (={_fmt(raw)}) must be one of {list(meta['choices'])}")
+            values[key] = raw
+        elif f.type in (bool, "bool"):
+            if not isinstance(raw, bool):
+                raise ConfigError(f"{full} (={_fmt(raw)}) must be true or false")
+            values[key] = raw
+        else:
+            lo, hi = meta["range"]
+            shape = meta["shape"]
+            if shape:
+                values[key] = _check_array(full, raw, shape, lo, hi)
+            else:
+                values[key] = _check_number(full, raw, lo, hi, f.type in (int, "int"))
+    return cls(**values)
+
+
+def _check_cross(cfg: Config) -> None:
+    p = cfg.platform
+    if p.leg_min >= p.leg_max:
+        raise ConfigError(
+            f"platform.leg_min (={p.leg_min}) must be below platform.leg_max (={p.leg_max})"
+        )
+    if p.command_max - p.command_min < 2 * p.leg_knee:
+        raise ConfigError(
+            f"platform.stroke_margin (={p.stroke_margin}) leaves no usable stroke "
+            f"between {p.leg_min} and {p.leg_max} m"
+        )
+    for i in range(6):
+        if not p.pose_low[i] < 0.0 < p.pose_high[i]:
+            raise ConfigError(
+                f"platform.pose_low[{i}] (={p.pose_low[i]}) and pose_high[{i}] "
+                f"(={p.pose_high[i]}) must bracket neutral (0)"
+            )
+    base = np.array(p.base_points)
+    plat = np.array(p.platform_points)
+    neutral = np.linalg.norm(base - plat, axis=1)
+    for i, length in enumerate(neutral):
+        if not p.command_min + p.leg_knee <= length <= p.command_max - p.leg_knee:
+            raise ConfigError(
+                f"neutral length of leg {i + 1} (={length:.4f} m) must be in "
+                f"[{p.command_min + p.leg_knee:.4f}, {p.command_max - p.leg_knee:.4f}] "
+                "(inside the stroke, margin and knee)"
+            )
+    s = cfg.smoother
+    # The smoother must be able to stop inside the margin from full speed (see smoother.py).
+    from .smoother import worst_case_stopping_distance
+
+    need = worst_case_stopping_distance(s.max_velocity, s.max_acceleration, s.max_jerk)
+    if need > p.stroke_margin:
+        raise ConfigError(
+            f"platform.stroke_margin (={p.stroke_margin}) must be at least the smoother's "
+            f"stopping distance from full speed ({need:.4f} m for max_velocity="
+            f"{s.max_velocity}, max_acceleration={s.max_acceleration}, max_jerk={s.max_jerk})"
+        )
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a TOML configuration; ``None`` loads the shipped default."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"cannot read config {p}: {e.strerror or e}") from e
+    return parse_config(text, source=str(p))
+
+
+def parse_config(text: str, source: str = "<string>") -> Config:
+    """Validate TOML text into a :class:`Config`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML: {e}") from e
+    unknown = sorted(set(data) - set(_SECTIONS))
+    if unknown:
+        raise ConfigError(
+            f"[{unknown[0]}] is not a known section (known: {', '.join(sorted(_SECTIONS))})"
+        )
+    sections: dict[str, Any] = {
+        name: _build_section(cls, name, data.get(name, {})) for name, cls in _SECTIONS.items()
+    }
+    cfg = Config(**sections, source=source, text=text)
+    _check_cross(cfg)
+    return cfg
+
+
+def default_config() -> Config:
+    """The built-in defaults (the thesis's values), validated."""
+    cfg = Config()
+    _check_cross(cfg)
+    return cfg
+
+
+def with_overrides(cfg: Config, **sections: dict[str, Any]) -> Config:
+    """A copy of ``cfg`` with some settings replaced, validated like a loaded file.
+
+    ``with_overrides(cfg, washout={"tilt_rate_limit_deg_s": 0.0})``
+    """
+    out = cfg
+    for name, changes in sections.items():
+        if name not in _SECTIONS:
+            raise ConfigError(f"[{name}] is not a known section")
+        current = dataclasses.asdict(getattr(cfg, name))
+        current.update(changes)
+        out = dataclasses.replace(out, **{name: _build_section(_SECTIONS[name], name, current)})
+    _check_cross(out)
+    return out

@@ -1,0 +1,170 @@
+"""MCAP logging: the DESIGN.md topics as JSON messages with ``jsonschema`` schemas.
+
+:class:`McapLog` writes one run: the configuration is embedded as an attachment (the TOML text)
+and as metadata, channels are registered on first use, and chunks are kept small so that a
+killed process loses little. :func:`read_run` reads a log back into plain dicts per topic —
+also an unfinished one (no summary section), which it reads sequentially and reports as such.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import CompressionType, Writer
+
+from .errors import LogError
+from .messages import ALL_MESSAGES, Message
+
+#: Chunk size, bytes: at 60 Hz a run logs roughly 150 kB/s, so a chunk is a fraction of a second.
+CHUNK_SIZE = 64 * 1024
+
+
+class McapLog:
+    """Writer of one run's log."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        config_text: str = "",
+        metadata: dict[str, str] | None = None,
+        chunk_size: int = CHUNK_SIZE,
+    ):
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh: IO[bytes] = self.path.open("wb")
+        except OSError as e:
+            raise LogError(f"cannot write log {self.path}: {e.strerror or e}") from e
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="mcserver")
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.messages_written = 0
+        self._closed = False
+        now = time.time_ns()
+        if config_text:
+            self._writer.add_attachment(
+                now, now, "config.toml", "application/toml", config_text.encode()
+            )
+        self._writer.add_metadata("mcserver", dict(metadata or {}))
+        for cls in ALL_MESSAGES:  # register all up front: readers see every topic's schema
+            self._channel(cls)
+
+    def _channel(self, cls: type[Message]) -> int:
+        cid = self._channels.get(cls.TOPIC)
+        if cid is None:
+            sid = self._writer.register_schema(
+                cls.SCHEMA_NAME, "jsonschema", json.dumps(cls.json_schema()).encode()
+            )
+            cid = self._writer.register_channel(cls.TOPIC, "json", sid)
+            self._channels[cls.TOPIC] = cid
+            self._seq[cls.TOPIC] = 0
+        return cid
+
+    def write(self, msg: Message, log_time_ns: int) -> None:
+        """Append one message at ``log_time_ns``."""
+        self.write_encoded(type(msg), msg.encode(), log_time_ns)
+
+    def write_encoded(self, cls: type[Message], data: bytes, log_time_ns: int) -> None:
+        """Append one already-encoded message."""
+        cid = self._channel(cls)
+        seq = self._seq[cls.TOPIC]
+        self._seq[cls.TOPIC] = seq + 1
+        self._writer.add_message(cid, log_time_ns, data, log_time_ns, seq)
+        self.messages_written += 1
+
+    def close(self) -> None:
+        """Finish the file (summary, index); safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()  # type: ignore[no-untyped-call]
+        finally:
+            self._fh.close()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class Run:
+    """A log read back: messages per topic in log-time order, plus what came with them."""
+
+    path: Path
+    topics: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    log_times: dict[str, list[int]] = field(default_factory=dict)
+    config_text: str = ""
+    metadata: dict[str, str] = field(default_factory=dict)
+    finished: bool = True
+
+    def series(self, topic: str, name: str) -> list[Any]:
+        """One field of every message on ``topic``."""
+        return [m[name] for m in self.topics.get(topic, [])]
+
+    @property
+    def message_count(self) -> int:
+        """Messages read over all topics."""
+        return sum(len(v) for v in self.topics.values())
+
+
+def _iter_records(path: Path, run: Run) -> Iterator[tuple[str, int, bytes]]:
+    with path.open("rb") as fh:
+        try:
+            reader = make_reader(fh)
+            reader.get_summary()  # raises / returns None when the file was not finished
+            if reader.get_summary() is None:
+                raise McapError("no summary")
+            for schema, channel, message in reader.iter_messages(log_time_order=True):
+                del schema
+                yield channel.topic, message.log_time, message.data
+            for att in reader.iter_attachments():
+                if att.name == "config.toml":
+                    run.config_text = att.data.decode()
+            for md in reader.iter_metadata():
+                if md.name == "mcserver":
+                    run.metadata = dict(md.metadata)
+            return
+        except (McapError, ValueError, EOFError, KeyError, AssertionError, struct.error):
+            pass
+    run.finished = False
+    with path.open("rb") as fh:
+        reader2 = NonSeekingReader(fh)
+        try:
+            for schema, channel, message in reader2.iter_messages(log_time_order=False):
+                del schema
+                yield channel.topic, message.log_time, message.data
+        except Exception:
+            return  # truncated inside a record: everything before it was read
+
+
+def read_run(path: str | Path) -> Run:
+    """Read an MCAP log (finished or not) into a :class:`Run`."""
+    p = Path(path)
+    if not p.is_file():
+        raise LogError(f"no such log: {p}")
+    run = Run(p)
+    try:
+        for topic, log_time, data in _iter_records(p, run):
+            run.topics.setdefault(topic, []).append(json.loads(data))
+            run.log_times.setdefault(topic, []).append(log_time)
+    except OSError as e:
+        raise LogError(f"cannot read {p}: {e.strerror or e}") from e
+    if not run.finished:
+        for topic in run.topics:  # sequential read: sort by log time
+            order = sorted(range(len(run.log_times[topic])), key=run.log_times[topic].__getitem__)
+            run.topics[topic] = [run.topics[topic][i] for i in order]
+            run.log_times[topic] = [run.log_times[topic][i] for i in order]
+    return run

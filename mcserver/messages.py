@@ -1,0 +1,247 @@
+"""The MCAP log messages: one small dataclass per topic, its JSON schema and codec beside it.
+
+Every field is a number, an integer, a bool, a string or a fixed-length list of numbers (or of
+bools): ``Annotated[Floats, Size(6, "what")]`` gives a list's length and description.
+Encoding is JSON (MCAP ``message_encoding = "json"``) with a ``jsonschema`` schema generated
+from the fields, so Foxglove and any JSON reader can open the log. Non-finite numbers, which
+JSON cannot carry, are written as ``null``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar, Self, get_args, get_origin, get_type_hints
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: A fixed-length list of numbers: a list when decoded, usually an array when produced.
+Floats = list[float] | NDArray[np.float64]
+#: A fixed-length list of flags.
+Bools = list[bool] | NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Size:
+    """Annotation of a list field: its fixed length and what it holds."""
+
+    n: int
+    desc: str = ""
+
+
+def _fields(cls: type) -> list[tuple[str, str, Size | None]]:
+    """(name, kind, size) of each field; kind is float, int, bool, str, Floats or Bools."""
+    hints = get_type_hints(cls, include_extras=True)
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        if get_origin(hint) is Annotated:
+            base, size = get_args(hint)[:2]
+            out.append((f.name, "Bools" if base == Bools else "Floats", size))
+        else:
+            out.append((f.name, hint.__name__, None))
+    return out
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, list):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+class Message:
+    """Base of the log messages: schema, encode and decode from the dataclass fields."""
+
+    TOPIC: ClassVar[str]
+    SCHEMA_NAME: ClassVar[str]
+    DESCRIPTION: ClassVar[str] = ""
+
+    @classmethod
+    def json_schema(cls) -> dict[str, Any]:
+        """The message's JSON schema (draft 2020-12)."""
+        props: dict[str, Any] = {}
+        for name, t, size in _fields(cls):
+            if size is not None:
+                item = "boolean" if t == "Bools" else "number"
+                prop: dict[str, Any] = {
+                    "type": "array",
+                    "items": {"type": [item, "null"] if item == "number" else item},
+                    "minItems": size.n,
+                    "maxItems": size.n,
+                }
+                if size.desc:
+                    prop["description"] = size.desc
+            else:
+                kind = {"float": "number", "int": "integer", "bool": "boolean", "str": "string"}
+                prop = {"type": kind[t] if t != "float" else ["number", "null"]}
+            props[name] = prop
+        return {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": cls.SCHEMA_NAME,
+            "description": cls.DESCRIPTION,
+            "type": "object",
+            "properties": props,
+            "required": list(props),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values (numpy arrays become lists)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            elif isinstance(v, tuple):
+                v = list(v)
+            elif isinstance(v, np.generic):
+                v = v.item()
+            out[f.name] = _json_safe(v)
+        return out
+
+    def encode(self) -> bytes:
+        """JSON bytes for the log."""
+        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False).encode()
+
+    @classmethod
+    def decode(cls, data: bytes | str | dict[str, Any]) -> Self:
+        """Inverse of :meth:`encode` (lists stay lists; ``null`` becomes NaN)."""
+        d = data if isinstance(data, dict) else json.loads(data)
+        kwargs: dict[str, Any] = {}
+        for name, _, size in _fields(cls):
+            v = d[name]
+            if size is not None:
+                v = [math.nan if x is None else x for x in v]
+            elif v is None:
+                v = math.nan
+            kwargs[name] = v
+        return cls(**kwargs)
+
+
+@dataclass
+class AircraftInput(Message):
+    """The aircraft sample the tick used (after the input guard)."""
+
+    TOPIC: ClassVar[str] = "/aircraft/input"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.AircraftInput"
+    DESCRIPTION: ClassVar[str] = "Aircraft sample at the centre of rotation, body axes"
+    seq: int
+    t: float
+    accel: Annotated[Floats, Size(3, "m/s², CR, body, gravity excluded")]
+    alpha: Annotated[Floats, Size(3, "rad/s², body")]
+    omega: Annotated[Floats, Size(3, "rad/s, body (given or integrated)")]
+    euler: Annotated[Floats, Size(3, "roll, pitch, yaw, rad (given or integrated)")]
+    age_ms: float
+    valid: bool
+    reject_reason: str
+
+
+@dataclass
+class PilotCue(Message):
+    """The pilot's motion and vestibular response."""
+
+    TOPIC: ClassVar[str] = "/cueing/pilot"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.PilotCue"
+    DESCRIPTION: ClassVar[str] = "Pilot centre of perception: motion and vestibular response"
+    accel: Annotated[Floats, Size(3, "m/s², body")]
+    specific_force: Annotated[Floats, Size(3, "m/s², body")]
+    omega: Annotated[Floats, Size(3, "rad/s, body")]
+    otolith: Annotated[Floats, Size(3, "threshold units")]
+    canal: Annotated[Floats, Size(3, "threshold units")]
+
+
+@dataclass
+class OperatorCue(Message):
+    """The operator's commanded motion (washout output) and vestibular response."""
+
+    TOPIC: ClassVar[str] = "/cueing/operator"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.OperatorCue"
+    DESCRIPTION: ClassVar[str] = "Operator centre of perception from neutral, washout output"
+    pose: Annotated[Floats, Size(6, "x, y, z m; roll, pitch, yaw rad")]
+    tilt: Annotated[Floats, Size(2, "roll, pitch tilt, rad")]
+    tilt_rate: Annotated[Floats, Size(2, "rad/s")]
+    specific_force: Annotated[Floats, Size(3, "m/s², body")]
+    omega: Annotated[Floats, Size(3, "rad/s, body")]
+    otolith: Annotated[Floats, Size(3, "threshold units")]
+    canal: Annotated[Floats, Size(3, "threshold units")]
+    f_high: Annotated[Floats, Size(3, "KAT·HP(f), m/s²")]
+    f_low: Annotated[Floats, Size(3, "f − HP(f), m/s²")]
+    alpha_high: Annotated[Floats, Size(3, "KAR·HP(alpha), rad/s²")]
+
+
+@dataclass
+class PlatformCommand(Message):
+    """What was commanded: requested pose, limited pose, leg lengths at each stage."""
+
+    TOPIC: ClassVar[str] = "/platform/command"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.PlatformCommand"
+    DESCRIPTION: ClassVar[str] = "Platform centre pose and leg-length commands"
+    pose: Annotated[Floats, Size(6, "requested platform pose, m / rad")]
+    pose_limited: Annotated[Floats, Size(6, "after the soft pose limits")]
+    lengths_ik: Annotated[Floats, Size(6, "IK of the limited pose, m")]
+    lengths_target: Annotated[Floats, Size(6, "after the soft stroke limits, m")]
+    lengths: Annotated[Floats, Size(6, "smoothed command sent to the legs, m")]
+    velocity: Annotated[Floats, Size(6, "m/s")]
+    acceleration: Annotated[Floats, Size(6, "m/s²")]
+    jerk: Annotated[Floats, Size(6, "m/s³")]
+    clamped: Annotated[Bools, Size(6, "leg bent by the stroke limit")]
+    pose_clamped: Annotated[Bools, Size(6, "DOF bent by the pose limit")]
+    ok: bool
+    status: str
+
+
+@dataclass
+class PlatformFeedback(Message):
+    """Measured lengths, the pose FK finds for them, and the tracking errors."""
+
+    TOPIC: ClassVar[str] = "/platform/feedback"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.PlatformFeedback"
+    DESCRIPTION: ClassVar[str] = "Measured legs and forward kinematics"
+    lengths: Annotated[Floats, Size(6, "measured, m")]
+    pose: Annotated[Floats, Size(6, "FK pose, m / rad")]
+    fk_ok: bool
+    fk_iterations: int
+    fk_residual: float
+    pose_error: Annotated[Floats, Size(6, "FK pose − commanded pose of the previous tick")]
+    length_error: Annotated[Floats, Size(6, "measured − commanded length of the previous tick, m")]
+    fk_reason: str
+
+
+@dataclass
+class ServerTiming(Message):
+    """Loop timing of one tick."""
+
+    TOPIC: ClassVar[str] = "/server/timing"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.ServerTiming"
+    DESCRIPTION: ClassVar[str] = "Tick timing"
+    tick: int
+    lateness_us: float
+    compute_us: float
+    overruns: int
+
+
+@dataclass
+class ServerState(Message):
+    """A state transition and its reason."""
+
+    TOPIC: ClassVar[str] = "/server/state"
+    SCHEMA_NAME: ClassVar[str] = "mcserver.ServerState"
+    DESCRIPTION: ClassVar[str] = "Server state machine"
+    state: str
+    reason: str
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    AircraftInput,
+    PilotCue,
+    OperatorCue,
+    PlatformCommand,
+    PlatformFeedback,
+    ServerTiming,
+    ServerState,
+)
+BY_TOPIC: dict[str, type[Message]] = {m.TOPIC: m for m in ALL_MESSAGES}

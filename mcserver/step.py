@@ -1,0 +1,209 @@
+"""The tick: one pure, deterministic step from (aircraft sample, measured legs, state) to
+(six leg-length commands, a log record, new state).
+
+No I/O, no clock, no logging: the real-time loop, ``simulate`` and ``replay`` all call
+:meth:`MotionCore.step`, so replay is bit-identical to live and every test of the maths is a
+test of the server. The stages, in order (DESIGN.md):
+
+    input guard → aircraft→pilot → specific force → washout (6 DOF, tilt) → vestibular
+    → operator→platform → pose clamp → IK → stroke clamp → smoother (ruckig) → hard check
+    and, for the measured legs, FK (warm-started) → tracking errors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import Config
+from .envelope import Envelope
+from .guard import AircraftSample, check_sample
+from .kinematics import Kinematics
+from .messages import (
+    AircraftInput,
+    Message,
+    OperatorCue,
+    PilotCue,
+    PlatformCommand,
+    PlatformFeedback,
+)
+from .operator_platform import platform_pose
+from .pilot import PilotMotion
+from .smoother import LegSmoother
+from .specific_force import specific_force, washout_input
+from .vestibular import Vestibular
+from .washout import Washout
+
+Arr = NDArray[np.float64]
+
+
+@dataclass
+class TickRecord:
+    """Everything one tick computed, as log messages."""
+
+    aircraft: AircraftInput
+    pilot: PilotCue
+    operator: OperatorCue
+    command: PlatformCommand
+    feedback: PlatformFeedback | None
+
+    @property
+    def lengths(self) -> Arr:
+        """The six leg-length commands of this tick, m."""
+        return np.asarray(self.command.lengths)
+
+    def messages(self) -> list[Message]:
+        """The messages to log for this tick."""
+        out: list[Message] = [self.aircraft, self.pilot, self.operator, self.command]
+        if self.feedback is not None:
+            out.append(self.feedback)
+        return out
+
+
+class MotionCore:
+    """The cueing chain of one platform with all its state."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        dt = cfg.loop.dt
+        self.dt = dt
+        self.kinematics = Kinematics(cfg.platform)
+        self.envelope = Envelope(cfg.platform)
+        self.pilot = PilotMotion(cfg.pilot, dt)
+        self.washout = Washout(cfg.washout, dt)
+        self.pilot_vestibular = Vestibular(cfg.vestibular, dt)
+        self.operator_vestibular = Vestibular(cfg.vestibular, dt)
+        self.smoother = LegSmoother(
+            cfg.smoother, dt, cfg.platform.command_min, cfg.platform.command_max
+        )
+        self.yd = np.array(cfg.platform.operator_offset)
+        self.reset()
+
+    @property
+    def neutral_lengths(self) -> Arr:
+        """Leg lengths at the neutral pose, m."""
+        return self.kinematics.neutral_lengths
+
+    def reset(self, lengths: Arr | None = None) -> None:
+        """Washout, vestibular and aircraft states at neutral and at rest; the smoother at rest
+        at ``lengths`` (default neutral)."""
+        start = self.neutral_lengths if lengths is None else np.asarray(lengths, dtype=float)
+        self.pilot.reset()
+        self.washout.reset()
+        self.pilot_vestibular.reset()
+        self.operator_vestibular.reset()
+        self.smoother.reset(start)
+        self.sample = AircraftSample.at_rest()
+        self.last_seq: int | None = None
+        self.last_command = start.copy()
+        self.last_pose = np.zeros(6)
+        self.fk_pose = np.zeros(6)
+        self.rejected = 0
+
+    def step(
+        self,
+        sample: AircraftSample | None,
+        measured: Arr | None,
+        *,
+        age_ms: float = 0.0,
+        gain: float = 1.0,
+    ) -> TickRecord:
+        """One tick. ``sample``: the newest aircraft sample (None: none arrived this tick);
+        ``measured``: the legs' measured lengths (None: not known); ``age_ms``: how old the
+        sample is, for the log; ``gain`` ∈ [0, 1]: scales the cue towards neutral (fading)."""
+        cfg = self.cfg
+        # Input guard.
+        reason = ""
+        if sample is not None:
+            reason = check_sample(sample, self.last_seq, cfg.input)
+            if reason:
+                self.rejected += 1
+            else:
+                self.sample = sample
+                self.last_seq = sample.seq
+        s = self.sample
+
+        # Aircraft → pilot → specific force.
+        a_p, omega, euler = self.pilot.update(s.accel, s.alpha, s.omega, s.euler)
+        f = specific_force(a_p, euler)
+        # Washout (the pilot's angular acceleration is the aircraft's: a rigid airframe).
+        wo = self.washout.update(washout_input(a_p, f), s.alpha)
+        oto_p, can_p = self.pilot_vestibular.update(f, omega)
+        oto_o, can_o = self.operator_vestibular.update(wo.specific_force, wo.omega)
+
+        # Operator → platform → limits → legs.
+        op_pose = wo.pose * gain if gain != 1.0 else wo.pose
+        pose = platform_pose(op_pose, self.yd)
+        pose_lim, pose_clamped = self.envelope.clamp_pose(pose)
+        lengths_ik = self.kinematics.inverse(pose_lim)
+        target, leg_clamped = self.envelope.clamp_legs(lengths_ik)
+        sm = self.smoother.update(target)
+        ok, status = sm.ok, sm.status
+        if ok and not self.envelope.hard_check(sm.position):
+            ok, status = False, "hard stroke check failed"
+
+        feedback = self._feedback(measured) if measured is not None else None
+        self.last_command = sm.position
+        self.last_pose = pose_lim
+
+        shown = sample if (sample is not None and reason) else s
+        record = TickRecord(
+            aircraft=AircraftInput(
+                seq=shown.seq,
+                t=shown.t,
+                accel=shown.accel,
+                alpha=shown.alpha,
+                omega=omega,
+                euler=euler,
+                age_ms=age_ms,
+                valid=not reason,
+                reject_reason=reason,
+            ),
+            pilot=PilotCue(a_p, f, omega, oto_p, can_p),
+            operator=OperatorCue(
+                pose=op_pose,
+                tilt=wo.tilt,
+                tilt_rate=wo.tilt_rate,
+                specific_force=wo.specific_force,
+                omega=wo.omega,
+                otolith=oto_o,
+                canal=can_o,
+                f_high=wo.f_high,
+                f_low=wo.f_low,
+                alpha_high=wo.alpha_high,
+            ),
+            command=PlatformCommand(
+                pose=pose,
+                pose_limited=pose_lim,
+                lengths_ik=lengths_ik,
+                lengths_target=target,
+                lengths=sm.position,
+                velocity=sm.velocity,
+                acceleration=sm.acceleration,
+                jerk=sm.jerk,
+                clamped=leg_clamped,
+                pose_clamped=pose_clamped,
+                ok=ok,
+                status=status,
+            ),
+            feedback=feedback,
+        )
+        return record
+
+    def _feedback(self, measured: Arr) -> PlatformFeedback:
+        measured = np.asarray(measured, dtype=float)
+        fk = self.kinematics.forward(measured, self.fk_pose)
+        if fk.ok:
+            self.fk_pose = fk.pose
+        return PlatformFeedback(
+            lengths=measured,
+            pose=fk.pose,
+            fk_ok=fk.ok,
+            fk_iterations=fk.iterations,
+            fk_residual=fk.residual,
+            pose_error=fk.pose - self.last_pose,
+            length_error=measured - self.last_command,
+            fk_reason=fk.reason,
+        )

@@ -1,0 +1,80 @@
+import dataclasses
+
+import pytest
+
+from mcserver.config import (
+    DEFAULT_CONFIG_PATH,
+    default_config,
+    load_config,
+    parse_config,
+    with_overrides,
+)
+from mcserver.errors import ConfigError
+
+
+def _strip(cfg):  # type: ignore[no-untyped-def]
+    return dataclasses.replace(cfg, source="", text="")
+
+
+def test_shipped_file_is_the_built_in_defaults() -> None:
+    # The thesis values are both the code's defaults and the shipped file's contents.
+    assert _strip(load_config(DEFAULT_CONFIG_PATH)) == _strip(default_config())
+
+
+def test_thesis_values(cfg) -> None:  # type: ignore[no-untyped-def]
+    assert cfg.loop.rate_hz == 60.0
+    assert cfg.washout.hp_omega == (0.4, 0.4, 0.4) and cfg.washout.hp_zeta == (0.8, 0.8, 0.8)
+    assert cfg.washout.kat == (0.6,) * 3 and cfg.washout.kar == (0.6,) * 3
+    assert cfg.washout.tilt_gain == (0.6, 0.6)
+    assert cfg.washout.position_omega == (1.0,) * 3 and cfg.washout.position_zeta == (0.8,) * 3
+    assert cfg.pilot.centre_of_rotation == (-20.0, 0.0, 0.0)
+    assert cfg.pilot.position == (1.5, 0.0, -1.0)
+    assert cfg.platform.operator_offset == (0.0, 0.0, 3.0)
+    assert (cfg.platform.leg_min, cfg.platform.leg_max) == (2.430, 3.950)
+    assert cfg.actuator.time_constant == pytest.approx(0.0329, abs=5e-5)
+
+
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        (
+            "[washout]\nhp_omega = [0.4, -1.0, 0.4]",
+            "washout.hp_omega[1] (=-1.0) must be in [0.001, 100]",
+        ),
+        ("[loop]\nrate_hz = 0", "loop.rate_hz (=0) must be in [1, 2000]"),
+        ("[loop]\nrate_hz = 'fast'", "loop.rate_hz (='fast') must be a number in [1, 2000]"),
+        ("[washout]\nkat = [0.6, 0.6]", "washout.kat (=[0.6, 0.6]) must be a list of 3 values"),
+        ("[washout]\nkatt = 1", "washout.katt is not a known setting"),
+        ("[wash]\nkat = 1", "[wash] is not a known section"),
+        (
+            "[smoother]\nsynchronization = 'fast'",
+            "smoother.synchronization (='fast') must be one of",
+        ),
+        ("[actuator]\nsubsteps = 2.5", "actuator.substeps (=2.5) must be a whole number"),
+        ("[platform]\nleg_min = 3.0\nleg_max = 2.9", "platform.leg_min (=3.0) must be below"),
+        ("[platform]\nstroke_margin = 0.01", "must be at least the smoother's stopping distance"),
+        ("[washout]\nsubtract_platform_gravity = 1", "must be true or false"),
+        ("not toml [", "not valid TOML"),
+    ],
+)
+def test_errors_name_field_value_and_range(toml: str, message: str) -> None:
+    with pytest.raises(ConfigError) as e:
+        parse_config(toml)
+    assert message in str(e.value)
+
+
+def test_missing_file_is_a_config_error(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match="cannot read config"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_configs_are_frozen(cfg) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.loop.rate_hz = 100.0
+
+
+def test_overrides_are_validated(cfg) -> None:  # type: ignore[no-untyped-def]
+    c = with_overrides(cfg, washout={"tilt_rate_limit_deg_s": 0.0})
+    assert c.washout.tilt_rate_limit_deg_s == 0.0 and cfg.washout.tilt_rate_limit_deg_s == 3.0
+    with pytest.raises(ConfigError, match=r"washout\.kat"):
+        with_overrides(cfg, washout={"kat": (5.0, 0.6, 0.6)})
