@@ -27,20 +27,19 @@ BoolArr = NDArray[np.bool_]
 def soft_clip(x: Arr, lo: Arr | float, hi: Arr | float, knee: Arr | float) -> tuple[Arr, BoolArr]:
     """Smoothly saturate ``x`` into ``(lo, hi)``; returns the values and which were bent."""
     x = np.asarray(x, dtype=float)
-    lo_a = np.broadcast_to(np.asarray(lo, dtype=float), x.shape)
-    hi_a = np.broadcast_to(np.asarray(hi, dtype=float), x.shape)
-    knee_a = np.broadcast_to(np.asarray(knee, dtype=float), x.shape)
-    upper = hi_a - knee_a
-    lower = lo_a + knee_a
+    upper = hi - knee
+    lower = lo + knee
     over = x > upper
     under = x < lower
-    y = x.copy()
+    bent = over | under
+    if not bent.any():
+        return x.copy(), bent
     # np.where evaluates both branches; keep each exponent ≤ 0 so nothing overflows.
-    e_over = np.exp(-np.maximum((x - upper) / knee_a, 0.0))
-    e_under = np.exp(-np.maximum((lower - x) / knee_a, 0.0))
-    y = np.where(over, upper + knee_a * (1.0 - e_over), y)
-    y = np.where(under, lower - knee_a * (1.0 - e_under), y)
-    return y, over | under
+    e_over = np.exp(-np.maximum((x - upper) / knee, 0.0))
+    e_under = np.exp(-np.maximum((lower - x) / knee, 0.0))
+    y = np.where(over, upper + knee * (1.0 - e_over), x)
+    y = np.where(under, lower - knee * (1.0 - e_under), y)
+    return y, bent
 
 
 class Envelope:

@@ -34,14 +34,18 @@ def pilot_acceleration(
     angular acceleration (rad/s²); ``r``, ``r_dot``, ``r_ddot``: CP relative to CR and its
     rates in the fuselage frame (m, m/s, m/s²).
     """
+    w_r = _cross(omega, r)
     out: Arr = (
-        accel_cr
-        + r_ddot
-        + 2.0 * np.cross(omega, r_dot)
-        + np.cross(alpha, r)
-        + np.cross(omega, np.cross(omega, r))
+        accel_cr + r_ddot + 2.0 * _cross(omega, r_dot) + _cross(alpha, r) + _cross(omega, w_r)
     )
     return out
+
+
+def _cross(a: Arr, b: Arr) -> Arr:
+    """a × b for 3-vectors (np.cross costs ~10x more on tiny arrays)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 class PilotMotion:
