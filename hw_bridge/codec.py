@@ -311,7 +311,7 @@ def decode(can_id: int, data: bytes) -> Frame:
         return Sync()
     for cls in (Emcy, Tpdo, Rpdo, Heartbeat):
         if cls.BASE < can_id <= cls.BASE + 127:
-            return cls.decode(can_id, data)  # type: ignore[attr-defined, no-any-return]
+            return cls.decode(can_id, data)
     raise CodecError(f"COB-ID 0x{can_id:03X} is not part of the protocol")
 
 

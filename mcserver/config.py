@@ -230,6 +230,53 @@ class InputConfig:
 
 
 @dataclass(frozen=True)
+class CanConfig:
+    """The CAN bus to the six leg drives (see config/actuators.dbc)."""
+
+    interface: str = field(
+        default="socketcan",
+        metadata={"choices": ("socketcan", "virtual"), "doc": "python-can interface"},
+    )
+    channel: str = field(default="can0", metadata={"doc": "bus channel (can0, vcan0, ...)"})
+    bitrate: int = field(default=1_000_000, metadata=_rng(10_000, 1_000_000, doc="bit/s"))
+    node_ids: tuple[float, ...] = field(
+        default=(1, 2, 3, 4, 5, 6), metadata=_rng(1, 127, (6,), "CANopen node of legs 1..6")
+    )
+    retracted_length: tuple[float, ...] = field(
+        default=(2.430,) * 6,
+        metadata=_rng(0.1, 20.0, (6,), "leg length at stroke position 0 (calibration), m"),
+    )
+    heartbeat_timeout_ms: float = field(
+        default=60.0, metadata=_rng(1.0, 10_000.0, doc="a drive silent this long is lost, ms")
+    )
+    bring_up_timeout_s: float = field(
+        default=2.0, metadata=_rng(0.05, 60.0, doc="NMT start to operation enabled, s")
+    )
+    max_frames_per_tick: int = field(
+        default=200, metadata=_rng(10, 100_000, doc="more in one tick is a bus flood")
+    )
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The simulated six-drive rig (hw_bridge sim): what the drives do besides the servo."""
+
+    heartbeat_ms: float = field(default=20.0, metadata=_rng(1.0, 10_000.0, doc="ms"))
+    following_error_window: float = field(
+        default=0.05, metadata=_rng(1e-4, 1.0, doc="|target − actual| that counts, m")
+    )
+    following_error_ticks: int = field(
+        default=3, metadata=_rng(1, 10_000, doc="ticks over the window before the drive faults")
+    )
+    noise_um: float = field(default=0.0, metadata=_rng(0.0, 10_000.0, doc="measurement σ, µm"))
+    latency_ticks: int = field(
+        default=0, metadata=_rng(0, 100, doc="measurement latency, ticks (0 = this SYNC)")
+    )
+    quick_stop_decel: float = field(default=5.0, metadata=_rng(0.1, 100.0, doc="m/s²"))
+    seed: int = field(default=0, metadata=_rng(0, 2**31 - 1, doc="noise and fault RNG seed"))
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration, validated."""
 
@@ -241,6 +288,8 @@ class Config:
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     smoother: SmootherConfig = field(default_factory=SmootherConfig)
     input: InputConfig = field(default_factory=InputConfig)
+    can: CanConfig = field(default_factory=CanConfig)
+    rig: RigConfig = field(default_factory=RigConfig)
     #: Where it was loaded from (empty for defaults); the text is embedded in logs.
     source: str = ""
     text: str = ""
@@ -255,6 +304,8 @@ _SECTIONS: dict[str, type] = {
     "actuator": ActuatorConfig,
     "smoother": SmootherConfig,
     "input": InputConfig,
+    "can": CanConfig,
+    "rig": RigConfig,
 }
 
 
@@ -300,6 +351,10 @@ def _build_section(cls: type[T], name: str, table: Any) -> T:
             if raw not in meta["choices"]:
                 raise ConfigError(f"{full} (={_fmt(raw)}) must be one of {list(meta['choices'])}")
             values[key] = raw
+        elif f.type in (str, "str"):
+            if not isinstance(raw, str) or not raw:
+                raise ConfigError(f"{full} (={_fmt(raw)}) must be a non-empty string")
+            values[key] = raw
         elif f.type in (bool, "bool"):
             if not isinstance(raw, bool):
                 raise ConfigError(f"{full} (={_fmt(raw)}) must be true or false")
@@ -341,6 +396,9 @@ def _check_cross(cfg: Config) -> None:
                 f"[{p.command_min + p.leg_knee:.4f}, {p.command_max - p.leg_knee:.4f}] "
                 "(inside the stroke, margin and knee)"
             )
+    nodes = [int(n) for n in cfg.can.node_ids]
+    if any(n != v for n, v in zip(nodes, cfg.can.node_ids, strict=True)) or len(set(nodes)) != 6:
+        raise ConfigError(f"can.node_ids (={list(cfg.can.node_ids)}) must be six distinct integers")
     s = cfg.smoother
     # The smoother must be able to stop inside the margin from full speed (see smoother.py).
     from .smoother import worst_case_stopping_distance

@@ -20,3 +20,65 @@ settings.load_profile("mcserver")
 def cfg() -> Config:
     """The built-in (thesis) configuration."""
     return default_config()
+
+
+# --- CAN backends for the contract suite ------------------------------------------------------
+import itertools  # noqa: E402
+import os  # noqa: E402
+import socket  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+
+_channels = itertools.count()
+
+
+def vcan_available() -> bool:
+    """A SocketCAN vcan0 exists here (inside tools/uml_vcan.py, say)."""
+    if not hasattr(socket, "AF_CAN"):
+        return False
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+        s.bind(("vcan0",))
+        s.close()
+        return True
+    except OSError:
+        return False
+
+
+@dataclass
+class Backend:
+    """How to open the two ends of a bus for a test."""
+
+    name: str
+    interface: str
+    channel: str
+    lockstep: bool  # the in-process rig can be polled synchronously
+
+    def overrides(self) -> dict[str, object]:
+        return {"interface": self.interface, "channel": self.channel}
+
+
+def _backends() -> list[object]:
+    return [
+        pytest.param("virtual", id="virtual"),
+        pytest.param("vcan", id="vcan", marks=pytest.mark.vcan),
+    ]
+
+
+@pytest.fixture(params=_backends())
+def backend(request: pytest.FixtureRequest) -> Iterator[Backend]:
+    """Every contract test runs on the virtual bus always and on vcan0 where one exists. With
+    MCSERVER_VCAN=1 (set by tools/uml_vcan.py) a missing vcan0 fails instead of skipping."""
+    if request.param == "virtual":
+        yield Backend("virtual", "virtual", f"contract-{next(_channels)}", True)
+        return
+    require_vcan()
+    yield Backend("vcan", "socketcan", "vcan0", True)
+
+
+def require_vcan() -> None:
+    """Skip without a vcan0 — or fail, under tools/uml_vcan.py (MCSERVER_VCAN=1)."""
+    if not vcan_available():
+        if os.environ.get("MCSERVER_VCAN") == "1":
+            pytest.fail("MCSERVER_VCAN=1 but there is no usable vcan0")
+        pytest.skip("no SocketCAN vcan0 here (run tools/uml_vcan.py)")
