@@ -80,7 +80,7 @@ fi
 exec > {w}/guest.log 2>&1
 mount -t proc proc /proc
 mount -t sysfs sys /sys
-mount -t tmpfs tmpfs /tmp
+mkdir -p {w}/tmp && mount -t tmpfs tmpfs {w}/tmp && export TMPDIR={w}/tmp
 M=/usr/lib/uml/modules/$(uname -r)/kernel
 for m in {mods}; do insmod "$M/$m" || echo "uml_vcan: insmod $m failed"; done
 ip link add dev vcan0 type vcan && ip link set up vcan0 && echo "uml_vcan: vcan0 up"
