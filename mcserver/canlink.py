@@ -19,7 +19,7 @@ from __future__ import annotations
 import errno
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import can
@@ -134,14 +134,16 @@ class CanLink:
         self._heartbeat_lost: set[int] = set()
 
     # --- per tick ------------------------------------------------------------------------------
-    def send(self, lengths: Arr, controlword: int = CW_ENABLE_OPERATION) -> list[str]:
-        """Six RPDOs (legs 1..6) and SYNC. Returns the send failures (empty when all went)."""
+    def send(self, lengths: Arr, controlword: int | Sequence[int] = CW_ENABLE_OPERATION) -> list[str]:
+        """Six RPDOs (legs 1..6) and SYNC; ``controlword`` for all or per leg. Returns the send
+        failures (empty when all went)."""
         self.counter = (self.counter + 1) & 0xFF
         problems: list[str] = []
+        words = [controlword] * 6 if isinstance(controlword, int) else list(controlword)
         for i, node in enumerate(self.nodes):
             stroke = float(lengths[i]) - float(self.retracted[i])
             um = metres_to_um(stroke) if math.isfinite(stroke) else 0
-            problems += self._send(*Rpdo(node, controlword, um, self.counter).encode())
+            problems += self._send(*Rpdo(node, words[i], um, self.counter).encode())
         problems += self._send(*Sync().encode())
         self.sent_sync = True
         return problems
@@ -241,41 +243,57 @@ class CanLink:
         return f"drive {node} (leg {self.leg_of[node] + 1})"
 
     # --- bring-up and stop ---------------------------------------------------------------------
+    def start_nodes(self) -> list[str]:
+        """NMT: reset communication, then start, every node."""
+        out = self._send(*Nmt(NmtCommand.RESET_COMMUNICATION).encode())
+        return out + self._send(*Nmt(NmtCommand.START).encode())
+
+    def bring_up_controlwords(self) -> list[int]:
+        """The next CiA 402 controlword for each drive on its way to *operation enabled*, from
+        the state it last reported: fault → fault reset; switch on disabled → shutdown; ready
+        → switch on; switched on → enable operation."""
+        words = []
+        for s in self.states:
+            if s == DriveState.FAULT:
+                words.append(CW_FAULT_RESET)
+            elif s in (DriveState.SWITCH_ON_DISABLED, DriveState.NOT_READY_TO_SWITCH_ON):
+                words.append(CW_SHUTDOWN)
+            elif s == DriveState.READY_TO_SWITCH_ON:
+                words.append(CW_SWITCH_ON)
+            else:
+                words.append(CW_ENABLE_OPERATION)
+        return words
+
+    def hold_lengths(self) -> Arr:
+        """Where to hold the legs while they are not being moved: as measured."""
+        return np.where(np.isfinite(self.lengths), self.lengths, self.retracted)
+
     def bring_up(self, step: Callable[[], object] | None = None) -> LinkReading:
-        """NMT start every node, then walk the CiA 402 sequence to *operation enabled*, holding
-        each leg at its measured length. Raises :class:`LinkError` (naming the drives that did
-        not make it) after ``bring_up_timeout_s``. ``step`` (optional callable) is called after
-        each SYNC: the in-process lockstep rig's poll."""
-        self._send(*Nmt(NmtCommand.RESET_COMMUNICATION).encode())
-        self._settle(step)
-        self._send(*Nmt(NmtCommand.START).encode())
+        """NMT start every node, then walk each drive through the CiA 402 sequence to
+        *operation enabled*, holding each leg at its measured length. Raises
+        :class:`LinkError` (naming the drives that did not make it) after
+        ``bring_up_timeout_s``. ``step`` is called after each SYNC (an in-process lockstep
+        rig's poll); without it, one tick of wall time passes."""
+        self.start_nodes()
         self._settle(step)
         self.sent_sync = False
         deadline = time.monotonic() + self.cfg.bring_up_timeout_s
         reading = self.collect()
-        sequence = [CW_FAULT_RESET, CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION]
-        phase = 0
         while time.monotonic() < deadline:
-            hold = np.where(np.isfinite(self.lengths), self.lengths, self.retracted)
-            self.send(hold, sequence[phase])
+            self.send(self.hold_lengths(), self.bring_up_controlwords())
             self._settle(step)
             reading = self.collect()
             if reading.all_enabled and np.all(np.isfinite(reading.lengths)):
                 return reading
-            if (
-                all(s != DriveState.NOT_READY_TO_SWITCH_ON for s in reading.states)
-                and len(reading.states) == 6
-            ):
-                phase = min(phase + 1, len(sequence) - 1)
         missing = [
             self._name(n)
             for i, n in enumerate(self.nodes)
             if self.states[i] != DriveState.OPERATION_ENABLED
         ]
+        why = f" ({'; '.join(reading.faults[:3])})" if reading.faults else ""
         raise LinkError(
             f"bring-up: {', '.join(missing)} not in operation enabled after "
-            f"{self.cfg.bring_up_timeout_s:g} s"
-            + (f" ({'; '.join(reading.faults[:3])})" if reading.faults else "")
+            f"{self.cfg.bring_up_timeout_s:g} s{why}"
         )
 
     def _settle(self, step: Callable[[], object] | None) -> None:
@@ -286,11 +304,9 @@ class CanLink:
 
     def quick_stop(self) -> list[str]:
         """CiA 402 quick stop on every drive (they decelerate and disable)."""
-        hold = np.where(np.isfinite(self.lengths), self.lengths, self.retracted)
-        return self.send(hold, CW_QUICK_STOP)
+        return self.send(self.hold_lengths(), CW_QUICK_STOP)
 
     def disable(self) -> list[str]:
         """Disable voltage on every drive and stop NMT."""
-        hold = np.where(np.isfinite(self.lengths), self.lengths, self.retracted)
-        out = self.send(hold, CW_DISABLE_VOLTAGE)
+        out = self.send(self.hold_lengths(), CW_DISABLE_VOLTAGE)
         return out + self._send(*Nmt(NmtCommand.STOP).encode())

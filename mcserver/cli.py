@@ -40,6 +40,84 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if s.faults else 0
 
 
+def _server_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from .config import with_overrides
+
+    cfg = load_config(args.config)
+    server: dict[str, object] = {}
+    if args.platform:
+        server["platform"] = args.platform
+    if args.zenoh_listen is not None:
+        server.update(zenoh_listen=args.zenoh_listen, zenoh_connect="")
+    if args.zenoh_connect is not None:
+        server.update(zenoh_connect=args.zenoh_connect, zenoh_listen="")
+    can: dict[str, object] = {}
+    if args.can_interface:
+        can["interface"] = args.can_interface
+    if args.can_channel:
+        can["channel"] = args.can_channel
+    return with_overrides(cfg, server=server, can=can) if (server or can) else cfg
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .server import RunOptions, Server
+
+    cfg = _server_config(args)
+    opts = RunOptions(
+        sim_rig=args.sim_rig,
+        engage=args.engage,
+        duration=args.duration,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+    )
+    return Server(cfg, opts).run()
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(args.config, args.duration, args.log_dir)
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    run = sub.add_parser(
+        "run",
+        help="the 60 Hz server: Zenoh input and control, CAN to the drives, MCAP log",
+        description="Run the motion-cueing server. Each tick it reads the newest aircraft "
+        "sample (Zenoh motion/<platform>/aircraft), the drives' TPDOs, runs FK and the cueing "
+        "step, and sends six RPDOs + SYNC; it logs every stage to one MCAP per run and obeys "
+        "engage/park/estop/reset on the queryable motion/<platform>/command. SIGTERM/SIGINT "
+        "park the platform, finish the log and exit 0.",
+    )
+    run.add_argument("--config", metavar="FILE", help="config TOML (default: the shipped one)")
+    run.add_argument("--platform", metavar="ID", help="platform id for the Zenoh keys")
+    z = run.add_mutually_exclusive_group()
+    z.add_argument("--zenoh-listen", metavar="EP", help="listen on this Zenoh endpoint (default tcp/127.0.0.1:7447)")
+    z.add_argument("--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead")
+    run.add_argument("--can-interface", choices=("socketcan", "virtual"), help="python-can interface")
+    run.add_argument("--can-channel", metavar="CH", help="CAN channel (can0, vcan0, ...)")
+    run.add_argument("--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus")
+    run.add_argument("--log-dir", metavar="DIR", help="where the run's MCAP goes (default: runs/)")
+    run.add_argument("--engage", action="store_true", help="engage as soon as the drives are up")
+    run.add_argument("--duration", type=_positive, metavar="S", help="park and exit after S seconds")
+    run.set_defaults(func=_cmd_run)
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    demo = sub.add_parser(
+        "demo",
+        help="server + simulated rig + a flight profile over Zenoh, ~30 s, then a summary",
+        description="Start the server with the in-process simulated rig, publish the built-in "
+        "'demo' profile over Zenoh from a second process, engage, run about 30 s, park, and "
+        "print where the log is and a few figures from it.",
+    )
+    demo.add_argument("--config", metavar="FILE", help="config TOML (default: the shipped one)")
+    demo.add_argument("--duration", type=_positive, default=32.0, metavar="S", help="run time (default 32)")
+    demo.add_argument("--log-dir", metavar="DIR", default="runs", help="where the log goes (default runs/)")
+    demo.set_defaults(func=_cmd_demo)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used to render --help in the docs)."""
     parser = argparse.ArgumentParser(
@@ -79,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds (default: the profile's own length; the last sample holds)",
     )
     sim.set_defaults(func=_cmd_simulate)
+    _add_run(sub)
+    _add_demo(sub)
     return parser
 
 

@@ -247,10 +247,14 @@ class CanConfig:
         metadata=_rng(0.1, 20.0, (6,), "leg length at stroke position 0 (calibration), m"),
     )
     heartbeat_timeout_ms: float = field(
-        default=60.0, metadata=_rng(1.0, 10_000.0, doc="a drive silent this long is lost, ms")
+        default=250.0, metadata=_rng(1.0, 10_000.0, doc="a drive silent this long is lost, ms")
     )
     bring_up_timeout_s: float = field(
         default=2.0, metadata=_rng(0.05, 60.0, doc="NMT start to operation enabled, s")
+    )
+    missing_tpdo_ticks: int = field(
+        default=2,
+        metadata=_rng(1, 1000, doc="a drive's TPDO missing this many ticks in a row is a fault"),
     )
     max_frames_per_tick: int = field(
         default=200, metadata=_rng(10, 100_000, doc="more in one tick is a bus flood")
@@ -261,7 +265,7 @@ class CanConfig:
 class RigConfig:
     """The simulated six-drive rig (hw_bridge sim): what the drives do besides the servo."""
 
-    heartbeat_ms: float = field(default=20.0, metadata=_rng(1.0, 10_000.0, doc="ms"))
+    heartbeat_ms: float = field(default=50.0, metadata=_rng(1.0, 10_000.0, doc="ms"))
     following_error_window: float = field(
         default=0.05, metadata=_rng(1e-4, 1.0, doc="|target − actual| that counts, m")
     )
@@ -274,6 +278,43 @@ class RigConfig:
     )
     quick_stop_decel: float = field(default=5.0, metadata=_rng(0.1, 100.0, doc="m/s²"))
     seed: int = field(default=0, metadata=_rng(0, 2**31 - 1, doc="noise and fault RNG seed"))
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """The 60 Hz server: Zenoh, states, logging, real-time settings."""
+
+    platform: str = field(default="sim", metadata={"doc": "platform id: motion/<id>/..."})
+    zenoh_listen: str = field(
+        default="tcp/127.0.0.1:7447",
+        metadata={"doc": "Zenoh endpoint to listen on ('' for none); never multicast"},
+    )
+    zenoh_connect: str = field(
+        default="", metadata={"doc": "Zenoh endpoint to connect to ('' for none)"}
+    )
+    stale_after_ms: float = field(
+        default=100.0, metadata=_rng(1.0, 60_000.0, doc="no valid sample this long: fade out")
+    )
+    fade_s: float = field(default=1.5, metadata=_rng(0.05, 60.0, doc="cue fade in/out time, s"))
+    max_payload_bytes: int = field(
+        default=4096, metadata=_rng(64, 1_000_000, doc="larger input samples are rejected")
+    )
+    engage_velocity: float = field(default=0.15, metadata=_rng(0.001, 5.0, doc="m/s"))
+    engage_acceleration: float = field(default=0.5, metadata=_rng(0.01, 50.0, doc="m/s²"))
+    engage_jerk: float = field(default=5.0, metadata=_rng(0.1, 1e4, doc="m/s³"))
+    park_clearance: float = field(
+        default=0.03, metadata=_rng(0.0, 1.0, doc="parked legs this far above the lowest command, m")
+    )
+    status_hz: float = field(default=10.0, metadata=_rng(0.1, 1000.0, doc="status publish rate"))
+    log_dir: str = field(default="runs", metadata={"doc": "where run logs go"})
+    log_queue: int = field(
+        default=8192, metadata=_rng(16, 10_000_000, doc="records queued for the writer")
+    )
+    realtime_priority: int = field(
+        default=0, metadata=_rng(0, 99, doc="SCHED_FIFO priority (0: do not ask)")
+    )
+    cpu: int = field(default=-1, metadata=_rng(-1, 1023, doc="pin the loop to this CPU (-1: no)"))
+    lock_memory: bool = field(default=False, metadata={"doc": "mlockall the process"})
 
 
 @dataclass(frozen=True)
@@ -290,6 +331,7 @@ class Config:
     input: InputConfig = field(default_factory=InputConfig)
     can: CanConfig = field(default_factory=CanConfig)
     rig: RigConfig = field(default_factory=RigConfig)
+    server: ServerConfig = field(default_factory=ServerConfig)
     #: Where it was loaded from (empty for defaults); the text is embedded in logs.
     source: str = ""
     text: str = ""
@@ -306,6 +348,7 @@ _SECTIONS: dict[str, type] = {
     "input": InputConfig,
     "can": CanConfig,
     "rig": RigConfig,
+    "server": ServerConfig,
 }
 
 
@@ -352,8 +395,8 @@ def _build_section(cls: type[T], name: str, table: Any) -> T:
                 raise ConfigError(f"{full} (={_fmt(raw)}) must be one of {list(meta['choices'])}")
             values[key] = raw
         elif f.type in (str, "str"):
-            if not isinstance(raw, str) or not raw:
-                raise ConfigError(f"{full} (={_fmt(raw)}) must be a non-empty string")
+            if not isinstance(raw, str):
+                raise ConfigError(f"{full} (={_fmt(raw)}) must be a string")
             values[key] = raw
         elif f.type in (bool, "bool"):
             if not isinstance(raw, bool):

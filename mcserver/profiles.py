@@ -128,6 +128,19 @@ def _turn(t: Arr, dt: float) -> Profile:
     return Profile("coordinated-turn", t, accel, alpha, omega, euler)
 
 
+def _demo(t: Arr, dt: float) -> Profile:
+    """30 s for the demo: the thesis's combined input, the aircraft levelled again by a reversed
+    pitch doublet at 14 s, then a 1.5 m/s² deceleration from 20 s to 24 s."""
+    accel, _ = _surge(t, dt)
+    _, alpha = _pitch(t, dt)
+    down = np.where((t >= 14.0) & (t < 16.0), -PITCH_ACCEL, 0.0)
+    down = np.where((t >= 16.0) & (t < 18.0), PITCH_ACCEL, down)
+    alpha[:, 1] += _shaped(down, dt)
+    brake = np.where((t >= 20.0) & (t < 24.0), -1.5, 0.0)
+    accel[:, 0] += _shaped(brake, dt)
+    return Profile("demo", t, accel, alpha)
+
+
 def _builtin(name: str, dt: float, duration: float) -> Profile:
     t: Arr = np.arange(math.floor(duration / dt + 1e-9) + 1, dtype=float) * dt
     if name == "thesis-surge":
@@ -139,6 +152,8 @@ def _builtin(name: str, dt: float, duration: float) -> Profile:
         _, alpha = _pitch(t, dt)
     elif name == "coordinated-turn":
         return _turn(t, dt)
+    elif name == "demo":
+        return _demo(t, dt)
     else:  # pragma: no cover - guarded by BUILTIN
         raise ProfileError(f"unknown profile {name!r}")
     return Profile(name, t, accel, alpha)
@@ -150,6 +165,7 @@ BUILTIN: dict[str, float] = {
     "thesis-pitch": 10.0,
     "thesis-combined": 10.0,
     "coordinated-turn": 50.0,
+    "demo": 30.0,
 }
 
 

@@ -137,10 +137,26 @@ class LegSmoother:
         self._last_target = np.array(pos)
         self._last_target_velocity = np.zeros(self.dofs)
 
+    def reset_state(self, position: Arr, velocity: Arr, acceleration: Arr) -> None:
+        """Continue from a moving state (a hand-over from another trajectory)."""
+        self.reset(position)
+        self._inp.current_velocity = [float(x) for x in velocity]
+        self._inp.current_acceleration = [float(x) for x in acceleration]
+
     @property
     def position(self) -> Arr:
         """The current commanded position of each leg, m."""
         return np.array(self._inp.current_position)
+
+    @property
+    def velocity(self) -> Arr:
+        """The current commanded velocity of each leg, m/s."""
+        return np.array(self._inp.current_velocity)
+
+    @property
+    def acceleration(self) -> Arr:
+        """The current commanded acceleration of each leg, m/s²."""
+        return np.array(self._inp.current_acceleration)
 
     def _target_state(self, target: Arr) -> tuple[Arr, Arr, Arr]:
         """The state ruckig aims at: the target extrapolated ``LEAD_TICKS`` ahead, with a

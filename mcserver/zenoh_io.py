@@ -1,0 +1,133 @@
+"""Zenoh adapters of the server (DESIGN.md contracts), none of which blocks the loop.
+
+* input: ``motion/<platform>/aircraft``, a ``RingChannel(1)`` subscriber read with
+  ``try_recv()`` at each tick — the newest sample only, no callback hand-off under the GIL;
+* control: the queryable ``motion/<platform>/command``; its callback (a Zenoh thread) queues
+  the command and waits for the loop's answer;
+* status: ``motion/<platform>/status``, published by a thread of its own from a bounded queue.
+
+Sessions never scout by multicast; endpoints are explicit (default ``tcp/127.0.0.1:7447``).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from .errors import McServerError
+
+
+class ZenohError(McServerError):
+    """A Zenoh session cannot be opened."""
+
+
+def zenoh_config(listen: str = "", connect: str = "") -> zenoh.Config:
+    """A peer config with multicast scouting off and only the given endpoints."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
+    conf.insert_json5("connect/endpoints", json.dumps([connect] if connect else []))
+    return conf
+
+
+def open_session(listen: str = "", connect: str = "") -> zenoh.Session:
+    """Open a session; a one-line :class:`ZenohError` if the endpoint is taken or bad."""
+    try:
+        return zenoh.open(zenoh_config(listen, connect))
+    except Exception as e:  # zenoh raises ZError for busy ports and bad locators
+        where = listen or connect or "no endpoint"
+        raise ZenohError(f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}") from e
+
+
+@dataclass
+class Command:
+    """A facility command waiting for the loop's answer."""
+
+    cmd: str
+    reply: dict[str, Any] = field(default_factory=dict)
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class ZenohIO:
+    """The server's Zenoh side."""
+
+    def __init__(self, session: zenoh.Session, platform: str, reply_timeout: float = 2.0):
+        self.session = session
+        self.prefix = f"motion/{platform}"
+        self.reply_timeout = reply_timeout
+        self.sub = session.declare_subscriber(f"{self.prefix}/aircraft", zenoh.handlers.RingChannel(1))
+        self.commands: deque[Command] = deque(maxlen=64)
+        self.queryable = session.declare_queryable(f"{self.prefix}/command", self._on_query)
+        self.status_pub = session.declare_publisher(f"{self.prefix}/status")
+        self._status_q: queue.Queue[bytes | None] = queue.Queue(maxsize=4)
+        self.status_dropped = 0
+        self._status_thread = threading.Thread(target=self._publish_status, name="status", daemon=True)
+        self._status_thread.start()
+
+    # --- input -----------------------------------------------------------------------------
+    def newest_sample(self) -> bytes | None:
+        """The newest input payload since the last call, or None; never blocks."""
+        s = self.sub.try_recv()
+        if s is None:
+            return None
+        data: bytes = s.payload.to_bytes()
+        return data
+
+    # --- control ---------------------------------------------------------------------------
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            obj = json.loads(payload or b"{}")
+            cmd = str(obj.get("cmd", "")) if isinstance(obj, dict) else ""
+        except (ValueError, UnicodeDecodeError):
+            cmd = ""
+        c = Command(cmd)
+        if not cmd:
+            c.reply = {"ok": False, "state": "", "reason": 'payload must be {"cmd": "engage|park|estop|reset"}'}
+        else:
+            self.commands.append(c)
+            if not c.done.wait(self.reply_timeout):
+                c.reply = {"ok": False, "state": "", "reason": "the server did not answer in time"}
+        query.reply(query.key_expr, json.dumps(c.reply))
+
+    def pending_commands(self) -> list[Command]:
+        """Commands that arrived since the last call (the loop answers each)."""
+        out = []
+        while self.commands:
+            out.append(self.commands.popleft())
+        return out
+
+    # --- status ----------------------------------------------------------------------------
+    def publish_status(self, status: dict[str, Any]) -> None:
+        """Queue a status message; never blocks (a full queue drops and counts)."""
+        try:
+            self._status_q.put_nowait(json.dumps(status, separators=(",", ":")).encode())
+        except queue.Full:
+            self.status_dropped += 1
+
+    def _publish_status(self) -> None:
+        while True:
+            data = self._status_q.get()
+            if data is None:
+                return
+            try:
+                self.status_pub.put(data)
+            except Exception:  # noqa: BLE001 - a closing session must not kill the thread noisily
+                return
+
+    def close(self) -> None:
+        """Stop the status thread and close the session."""
+        try:
+            self._status_q.put(None, timeout=1.0)
+        except queue.Full:
+            pass
+        self._status_thread.join(timeout=2.0)
+        self.session.close()
