@@ -134,7 +134,9 @@ class CanLink:
         self._heartbeat_lost: set[int] = set()
 
     # --- per tick ------------------------------------------------------------------------------
-    def send(self, lengths: Arr, controlword: int | Sequence[int] = CW_ENABLE_OPERATION) -> list[str]:
+    def send(
+        self, lengths: Arr, controlword: int | Sequence[int] = CW_ENABLE_OPERATION
+    ) -> list[str]:
         """Six RPDOs (legs 1..6) and SYNC; ``controlword`` for all or per leg. Returns the send
         failures (empty when all went)."""
         self.counter = (self.counter + 1) & 0xFF

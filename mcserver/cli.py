@@ -70,8 +70,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         engage=args.engage,
         duration=args.duration,
         log_dir=Path(args.log_dir) if args.log_dir else None,
+        sim_faults=tuple(args.sim_fault),
     )
-    return Server(cfg, opts).run()
+    if args.sim_fault and not args.sim_rig:
+        print("mcserver: error: --sim-fault needs --sim-rig", file=sys.stderr)
+        return 2
+    try:
+        server = Server(cfg, opts)
+    except ValueError as e:  # a bad fault spec
+        print(f"mcserver: error: {e}", file=sys.stderr)
+        return 2
+    return server.run()
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -93,14 +102,34 @@ def _add_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     run.add_argument("--config", metavar="FILE", help="config TOML (default: the shipped one)")
     run.add_argument("--platform", metavar="ID", help="platform id for the Zenoh keys")
     z = run.add_mutually_exclusive_group()
-    z.add_argument("--zenoh-listen", metavar="EP", help="listen on this Zenoh endpoint (default tcp/127.0.0.1:7447)")
-    z.add_argument("--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead")
-    run.add_argument("--can-interface", choices=("socketcan", "virtual"), help="python-can interface")
+    z.add_argument(
+        "--zenoh-listen",
+        metavar="EP",
+        help="listen on this Zenoh endpoint (default tcp/127.0.0.1:7447)",
+    )
+    z.add_argument(
+        "--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead"
+    )
+    run.add_argument(
+        "--can-interface", choices=("socketcan", "virtual"), help="python-can interface"
+    )
     run.add_argument("--can-channel", metavar="CH", help="CAN channel (can0, vcan0, ...)")
-    run.add_argument("--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus")
+    run.add_argument(
+        "--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus"
+    )
+    run.add_argument(
+        "--sim-fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="with --sim-rig: inject a drive fault, KIND[:NODE][:VALUE][@SECONDS] "
+        "(see hw_bridge sim --help)",
+    )
     run.add_argument("--log-dir", metavar="DIR", help="where the run's MCAP goes (default: runs/)")
     run.add_argument("--engage", action="store_true", help="engage as soon as the drives are up")
-    run.add_argument("--duration", type=_positive, metavar="S", help="park and exit after S seconds")
+    run.add_argument(
+        "--duration", type=_positive, metavar="S", help="park and exit after S seconds"
+    )
     run.set_defaults(func=_cmd_run)
 
 
@@ -113,8 +142,12 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
         "print where the log is and a few figures from it.",
     )
     demo.add_argument("--config", metavar="FILE", help="config TOML (default: the shipped one)")
-    demo.add_argument("--duration", type=_positive, default=32.0, metavar="S", help="run time (default 32)")
-    demo.add_argument("--log-dir", metavar="DIR", default="runs", help="where the log goes (default runs/)")
+    demo.add_argument(
+        "--duration", type=_positive, default=32.0, metavar="S", help="run time (default 32)"
+    )
+    demo.add_argument(
+        "--log-dir", metavar="DIR", default="runs", help="where the log goes (default runs/)"
+    )
     demo.set_defaults(func=_cmd_demo)
 
 

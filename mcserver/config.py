@@ -303,7 +303,8 @@ class ServerConfig:
     engage_acceleration: float = field(default=0.5, metadata=_rng(0.01, 50.0, doc="m/s²"))
     engage_jerk: float = field(default=5.0, metadata=_rng(0.1, 1e4, doc="m/s³"))
     park_clearance: float = field(
-        default=0.03, metadata=_rng(0.0, 1.0, doc="parked legs this far above the lowest command, m")
+        default=0.03,
+        metadata=_rng(0.0, 1.0, doc="parked legs this far above the lowest command, m"),
     )
     status_hz: float = field(default=10.0, metadata=_rng(0.1, 1000.0, doc="status publish rate"))
     log_dir: str = field(default="runs", metadata={"doc": "where run logs go"})

@@ -32,7 +32,9 @@ class LogWriter:
         queue_size: int,
     ):
         self.path = path
-        self.q: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+        self.q: queue.Queue[tuple[Sequence[Message], int] | object] = queue.Queue(
+            maxsize=queue_size
+        )
         self.dropped = 0  # records the loop could not queue
         self.failed_writes = 0  # messages the writer could not write
         self.error = ""
@@ -47,7 +49,9 @@ class LogWriter:
     def _fail(self, why: str) -> None:
         if not self.error:
             self.error = why
-            print(f"mcserver: LOGGING DEGRADED: {why}; motion continues", file=sys.stderr, flush=True)
+            print(
+                f"mcserver: LOGGING DEGRADED: {why}; motion continues", file=sys.stderr, flush=True
+            )
 
     def put(self, messages: Sequence[Message], log_time_ns: int) -> bool:
         """Queue one tick's messages; never blocks. False (and counted) when the queue is full."""
@@ -63,7 +67,9 @@ class LogWriter:
             item = self.q.get()
             if item is _STOP:
                 break
-            messages, t_ns = item  # type: ignore[misc]
+            assert isinstance(item, tuple)
+            messages: Sequence[Message] = item[0]
+            t_ns: int = item[1]
             if self.log is None:
                 self.failed_writes += len(messages)
                 continue

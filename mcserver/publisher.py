@@ -69,7 +69,7 @@ def publish(
     except KeyboardInterrupt:
         pass
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]
     return k
 
 
@@ -82,16 +82,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--profile", choices=sorted(BUILTIN), help="a built-in profile")
     src.add_argument("--input", metavar="CSV", help="a profile CSV")
-    ap.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint of the server")
-    ap.add_argument("--listen", default="", metavar="EP", help="or listen here for the server to connect")
+    ap.add_argument(
+        "--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint of the server"
+    )
+    ap.add_argument(
+        "--listen", default="", metavar="EP", help="or listen here for the server to connect"
+    )
     ap.add_argument("--platform", default="sim", help="platform id (default: sim)")
-    ap.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="samples per second (default 100)")
+    ap.add_argument(
+        "--rate", type=float, default=100.0, metavar="HZ", help="samples per second (default 100)"
+    )
     ap.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     ap.add_argument("--loop", action="store_true", help="repeat the profile")
-    ap.add_argument("--delay", type=float, default=0.5, metavar="S", help="wait S seconds before the first sample (default 0.5)")
+    ap.add_argument(
+        "--delay",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="wait S seconds before the first sample (default 0.5)",
+    )
     args = ap.parse_args(argv)
     if not 0.1 <= args.rate <= 10_000:
-        print("publisher: error: --rate (=%g) must be in [0.1, 10000]" % args.rate, file=sys.stderr)
+        print(f"publisher: error: --rate (={args.rate:g}) must be in [0.1, 10000]", file=sys.stderr)
         return 2
     try:
         profile = resolve(args.profile, args.input, 1.0 / args.rate, None)

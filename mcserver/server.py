@@ -53,6 +53,7 @@ class RunOptions:
     duration: float | None = None
     log_dir: Path | None = None
     quiet: bool = False
+    sim_faults: tuple[str, ...] = ()  # hw_bridge fault specs for the in-process rig
 
 
 def smoothstep(x: float) -> float:
@@ -119,6 +120,7 @@ class Server:
         self.descent = LegSmoother(cfg.smoother, self.dt, lo, hi)  # fault descent
         self.state = State.STARTING
         self.reason = "bring-up"
+        self.bringup_t0 = time.monotonic()
         self.quick_stopping = False
         self.gain = 0.0
         self.parking_phase = 0
@@ -140,12 +142,14 @@ class Server:
         self.zio = ZenohIO(self.session, s.platform)
         self.rig = None
         if opts.sim_rig:
+            from hw_bridge.faults import parse_fault
             from hw_bridge.rig import SimRig
 
             channel = f"sim-rig-{os.getpid()}"
             can_cfg = replace(cfg.can, interface="virtual", channel=channel)
             self.bus = open_bus(can_cfg)
-            self.rig = SimRig(open_bus(can_cfg), cfg, initial_lengths=list(self.park))
+            faults = [parse_fault(f) for f in opts.sim_faults]
+            self.rig = SimRig(open_bus(can_cfg), cfg, faults, initial_lengths=list(self.park))
             self.rig.start_thread()
         else:
             self.bus = open_bus(cfg.can)
@@ -158,10 +162,14 @@ class Server:
             "platform": s.platform,
             "rate_hz": repr(cfg.loop.rate_hz),
             "config_source": cfg.source,
-            "can": "sim-rig (virtual)" if opts.sim_rig else f"{cfg.can.interface}:{cfg.can.channel}",
+            "can": "sim-rig (virtual)"
+            if opts.sim_rig
+            else f"{cfg.can.interface}:{cfg.can.channel}",
             "mcserver_version": __version__,
         }
-        self.writer = LogWriter(self.log_path, config_text=cfg.text, metadata=meta, queue_size=s.log_queue)
+        self.writer = LogWriter(
+            self.log_path, config_text=cfg.text, metadata=meta, queue_size=s.log_queue
+        )
         self.link.start_nodes()
         self._transition(State.STARTING, "bring-up: NMT start, CiA 402 enable sequence")
 
@@ -176,6 +184,8 @@ class Server:
             self.say(f"{self.state.value} -> {state.value}: {reason}")
         else:
             self.say(f"{state.value}: {reason}")
+        if state == State.STARTING:
+            self.bringup_t0 = time.monotonic()
         self.state = state
         self.reason = reason
         self.writer.put([ServerState(state.value, reason)], time.time_ns())
@@ -214,7 +224,9 @@ class Server:
             self._transition(State.FAULT, f"{reason}; quick stop (feedback not trustworthy)")
 
     def _active_smoother(self) -> LegSmoother:
-        if self.state in (State.ENGAGED,) or (self.state == State.PARKING and self.parking_phase == 0):
+        if self.state in (State.ENGAGED,) or (
+            self.state == State.PARKING and self.parking_phase == 0
+        ):
             return self.core.smoother
         return self.mover
 
@@ -229,7 +241,9 @@ class Server:
     def _begin_parking(self, why: str) -> None:
         self.parking_phase = 0 if self.state == State.ENGAGED else 1
         if self.parking_phase == 1:
-            self.mover.reset_state(self.mover.position, self.mover.velocity, self.mover.acceleration)
+            self.mover.reset_state(
+                self.mover.position, self.mover.velocity, self.mover.acceleration
+            )
         self._transition(State.PARKING, why)
 
     # --- commands --------------------------------------------------------------------------
@@ -241,7 +255,9 @@ class Server:
                 self.quick_stopping = True
                 self._transition(State.ESTOP, "estop command: quick stop")
             elif c.cmd == "engage":
-                self.mover.reset_state(self.mover.position, self.mover.velocity, self.mover.acceleration)
+                self.mover.reset_state(
+                    self.mover.position, self.mover.velocity, self.mover.acceleration
+                )
                 self._transition(State.ENGAGING, "engage command: moving to neutral")
             elif c.cmd == "park":
                 self._begin_parking("park command")
@@ -257,7 +273,10 @@ class Server:
         if payload is None:
             return None, ""
         if len(payload) > self.cfg.server.max_payload_bytes:
-            return None, f"payload of {len(payload)} bytes exceeds {self.cfg.server.max_payload_bytes}"
+            return (
+                None,
+                f"payload of {len(payload)} bytes exceeds {self.cfg.server.max_payload_bytes}",
+            )
         try:
             obj = json.loads(payload)
         except (ValueError, UnicodeDecodeError) as e:
@@ -299,7 +318,9 @@ class Server:
         self.reading = r
         measured = r.lengths if np.all(np.isfinite(r.lengths)) else None
         stale = (now - self.last_valid_t) * 1000.0 > self.cfg.server.stale_after_ms
-        cueing = self.state == State.ENGAGED or (self.state == State.PARKING and self.parking_phase == 0)
+        cueing = self.state == State.ENGAGED or (
+            self.state == State.PARKING and self.parking_phase == 0
+        )
         want = 1.0 if (self.state == State.ENGAGED and not stale) else 0.0
         gain = self._update_gain(now, want) if cueing else 0.0
         age_ms = (now - self.sample_seen_t) * 1000.0
@@ -336,8 +357,7 @@ class Server:
                 self._transition(State.PARKED, "drives in operation enabled; holding")
                 self.notifier.ready(f"PARKED, platform {self.cfg.server.platform}")
                 return self.mover.position, CW_ENABLE_OPERATION, "parked"
-            elif time.monotonic() - getattr(self, "_bringup_t0", self._mark_bringup()) > self.cfg.can.bring_up_timeout_s:
-                self._bringup_t0 = math.inf
+            elif time.monotonic() - self.bringup_t0 > self.cfg.can.bring_up_timeout_s:
                 missing = "; ".join(r.faults[:2]) or "drives not in operation enabled"
                 self.quick_stopping = True
                 self._transition(State.FAULT, f"bring-up timed out: {missing}")
@@ -346,7 +366,7 @@ class Server:
                 return self.link.hold_lengths(), self.link.bring_up_controlwords(), "bring-up"
         if st in (State.FAULT, State.ESTOP) and self.quick_stopping:
             return self.link.hold_lengths(), CW_QUICK_STOP, "quick stop"
-        if st != State.STARTING and not r.ok and st not in (State.FAULT, State.ESTOP):
+        if not r.ok and st not in (State.FAULT, State.ESTOP):
             self._fault(r.faults[0] if r.faults else "drive feedback missing", r, record)
             return self._commands(r, record)
         if st == State.PARKED:
@@ -359,7 +379,10 @@ class Server:
             return self.mover.update(self.mover.position).position, CW_ENABLE_OPERATION, "parked"
         if st == State.ENGAGING:
             out = self.mover.update(self.neutral)
-            if np.max(np.abs(out.position - self.neutral)) < 1e-5 and np.max(np.abs(out.velocity)) < 1e-4:
+            if (
+                np.max(np.abs(out.position - self.neutral)) < 1e-5
+                and np.max(np.abs(out.velocity)) < 1e-4
+            ):
                 self.core.reset(self.neutral)
                 self._gain_lin = 0.0
                 self._transition(State.ENGAGED, "at neutral: cueing (fading in)")
@@ -383,16 +406,15 @@ class Server:
                 else:
                     return np.asarray(cmd.lengths), CW_ENABLE_OPERATION, "fading out"
             out = self.mover.update(self.park)
-            if np.max(np.abs(out.position - self.park)) < 1e-5 and np.max(np.abs(out.velocity)) < 1e-4:
+            if (
+                np.max(np.abs(out.position - self.park)) < 1e-5
+                and np.max(np.abs(out.velocity)) < 1e-4
+            ):
                 self._transition(State.PARKED, "at park")
             return out.position, CW_ENABLE_OPERATION, "park move"
         # FAULT with trustworthy feedback: controlled descent to park.
         out = self.descent.update(self.park)
         return out.position, CW_ENABLE_OPERATION, "fault descent"
-
-    def _mark_bringup(self) -> float:
-        self._bringup_t0 = time.monotonic()
-        return self._bringup_t0
 
     def _mover_command(self, lengths: Arr, status: str) -> PlatformCommand:
         sm = self.descent if status == "fault descent" else self.mover
@@ -423,11 +445,14 @@ class Server:
             "reason": self.reason,
             "faults": r.faults[:6] if r else [],
             "tick": self.tick_no,
-            "lengths": [round(float(x), 6) if math.isfinite(x) else None for x in (r.lengths if r else [])],
+            "lengths": [
+                round(float(x), 6) if math.isfinite(x) else None for x in (r.lengths if r else [])
+            ],
             "pose": [round(float(x), 6) for x in fb_pose],
             "overruns": self.overruns,
             "rejected_samples": self.rejected,
-            "input_stale": (time.monotonic() - self.last_valid_t) * 1000 > self.cfg.server.stale_after_ms,
+            "input_stale": (time.monotonic() - self.last_valid_t) * 1000
+            > self.cfg.server.stale_after_ms,
             "cue_gain": round(self.gain, 4),
             "log": str(self.log_path),
             "log_dropped": self.writer.dropped,
@@ -446,11 +471,11 @@ class Server:
         sys.setswitchinterval(0.0005)  # let the loop thread win the GIL back quickly
         for line in realtime_setup(self.cfg):
             self.say(f"real-time: {line}")
+        sc = self.cfg.server
         self.say(
-            f"platform {self.cfg.server.platform}: input motion/{self.cfg.server.platform}/aircraft, "
-            f"control motion/{self.cfg.server.platform}/command; Zenoh "
-            f"{self.cfg.server.zenoh_listen or '-'} (listen) {self.cfg.server.zenoh_connect or '-'} "
-            f"(connect); log {self.log_path}"
+            f"platform {sc.platform}: input motion/{sc.platform}/aircraft, control "
+            f"motion/{sc.platform}/command; Zenoh listen {sc.zenoh_listen or '-'}, connect "
+            f"{sc.zenoh_connect or '-'}; log {self.log_path}"
         )
         period = self.dt
         status_every = max(1, round(self.cfg.loop.rate_hz / self.cfg.server.status_hz))
@@ -473,11 +498,16 @@ class Server:
                 if self.exit_requested:
                     if exit_deadline == math.inf:
                         exit_deadline = start + 60.0
-                    if self.state in (State.PARKED, State.FAULT, State.ESTOP) or start > exit_deadline:
+                    if (
+                        self.state in (State.PARKED, State.FAULT, State.ESTOP)
+                        or start > exit_deadline
+                    ):
                         break
                 msgs = self.tick(start)
                 compute = time.monotonic() - start
-                msgs.append(ServerTiming(self.tick_no, lateness * 1e6, compute * 1e6, self.overruns))
+                msgs.append(
+                    ServerTiming(self.tick_no, lateness * 1e6, compute * 1e6, self.overruns)
+                )
                 self.writer.put(msgs, time.time_ns())
                 if self.tick_no % status_every == 0:
                     self.zio.publish_status(self.status())
@@ -492,8 +522,8 @@ class Server:
                     if end - self.last_overrun_report > 1.0:
                         self.last_overrun_report = end
                         print(
-                            f"mcserver: overrun at tick {self.tick_no}: {1e3 * (end - start):.2f} ms "
-                            f"(total {self.overruns})",
+                            f"mcserver: overrun at tick {self.tick_no}: "
+                            f"{1e3 * (end - start):.2f} ms (total {self.overruns})",
                             file=sys.stderr,
                             flush=True,
                         )
@@ -511,7 +541,7 @@ class Server:
         gc.enable()
         try:
             self.link.disable()
-        except Exception as e:  # noqa: BLE001 - shutting down regardless
+        except Exception as e:
             print(f"mcserver: disabling the drives failed: {e}", file=sys.stderr)
         if self.rig is not None:
             time.sleep(0.05)

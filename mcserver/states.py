@@ -1,17 +1,17 @@
 """The server's states and which facility command each allows (DESIGN.md, issue #4).
 
-    STARTING ──drives enabled──► PARKED ──engage──► ENGAGING ──at neutral──► ENGAGED
-        ▲                          ▲                    │ park                  │ park
-        │ reset (drives healthy)   └──── at park ◄── PARKING ◄─────────────────┘
-    FAULT / ESTOP ◄── any fault (FAULT: controlled descent or quick stop) / estop (quick stop)
+STARTING ──drives enabled──► PARKED ──engage──► ENGAGING ──at neutral──► ENGAGED
+    ▲                          ▲                    │ park                  │ park
+    │ reset (drives healthy)   └──── at park ◄── PARKING ◄─────────────────┘
+FAULT / ESTOP ◄── any fault (FAULT: controlled descent or quick stop) / estop (quick stop)
 """
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class State(str, Enum):
+class State(StrEnum):
     """Server states."""
 
     STARTING = "STARTING"
@@ -26,7 +26,9 @@ class State(str, Enum):
 COMMANDS = ("engage", "park", "estop", "reset")
 
 
-def check_command(cmd: str, state: State, drives_healthy: bool, why_unhealthy: str) -> tuple[bool, str]:
+def check_command(
+    cmd: str, state: State, drives_healthy: bool, why_unhealthy: str
+) -> tuple[bool, str]:
     """Whether ``cmd`` is allowed in ``state``: (ok, reason). The caller carries it out."""
     if cmd not in COMMANDS:
         return False, f"unknown command {cmd!r} (one of {', '.join(COMMANDS)})"

@@ -11,6 +11,7 @@ Sessions never scout by multicast; endpoints are explicit (default ``tcp/127.0.0
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import threading
@@ -44,7 +45,9 @@ def open_session(listen: str = "", connect: str = "") -> zenoh.Session:
         return zenoh.open(zenoh_config(listen, connect))
     except Exception as e:  # zenoh raises ZError for busy ports and bad locators
         where = listen or connect or "no endpoint"
-        raise ZenohError(f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}") from e
+        raise ZenohError(
+            f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}"
+        ) from e
 
 
 @dataclass
@@ -63,13 +66,17 @@ class ZenohIO:
         self.session = session
         self.prefix = f"motion/{platform}"
         self.reply_timeout = reply_timeout
-        self.sub = session.declare_subscriber(f"{self.prefix}/aircraft", zenoh.handlers.RingChannel(1))
+        self.sub = session.declare_subscriber(
+            f"{self.prefix}/aircraft", zenoh.handlers.RingChannel(1)
+        )
         self.commands: deque[Command] = deque(maxlen=64)
         self.queryable = session.declare_queryable(f"{self.prefix}/command", self._on_query)
         self.status_pub = session.declare_publisher(f"{self.prefix}/status")
         self._status_q: queue.Queue[bytes | None] = queue.Queue(maxsize=4)
         self.status_dropped = 0
-        self._status_thread = threading.Thread(target=self._publish_status, name="status", daemon=True)
+        self._status_thread = threading.Thread(
+            target=self._publish_status, name="status", daemon=True
+        )
         self._status_thread.start()
 
     # --- input -----------------------------------------------------------------------------
@@ -91,7 +98,11 @@ class ZenohIO:
             cmd = ""
         c = Command(cmd)
         if not cmd:
-            c.reply = {"ok": False, "state": "", "reason": 'payload must be {"cmd": "engage|park|estop|reset"}'}
+            c.reply = {
+                "ok": False,
+                "state": "",
+                "reason": 'payload must be {"cmd": "engage|park|estop|reset"}',
+            }
         else:
             self.commands.append(c)
             if not c.done.wait(self.reply_timeout):
@@ -120,14 +131,12 @@ class ZenohIO:
                 return
             try:
                 self.status_pub.put(data)
-            except Exception:  # noqa: BLE001 - a closing session must not kill the thread noisily
+            except Exception:
                 return
 
     def close(self) -> None:
         """Stop the status thread and close the session."""
-        try:
+        with contextlib.suppress(queue.Full):
             self._status_q.put(None, timeout=1.0)
-        except queue.Full:
-            pass
         self._status_thread.join(timeout=2.0)
-        self.session.close()
+        self.session.close()  # type: ignore[no-untyped-call]

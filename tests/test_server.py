@@ -1,0 +1,286 @@
+"""`mcserver run` end to end, as a facility and a flight model see it (issue #4)."""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcserver.config import default_config
+from mcserver.mcaplog import read_run
+from mcserver.messages import ALL_MESSAGES
+
+from .serverkit import ServerProcess, sample, start_server
+
+CFG = default_config()
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[ServerProcess]:
+    sp = start_server(tmp_path)
+    yield sp
+    sp.close()
+
+
+def _states(run) -> list[str]:  # type: ignore[no-untyped-def]
+    out: list[str] = []
+    for m in run.topics["/server/state"]:
+        if not out or out[-1] != m["state"]:
+            out.append(m["state"])
+    return out
+
+
+def _in_order(seq: list[str], wanted: list[str]) -> bool:
+    it = iter(seq)
+    return all(any(s == w for s in it) for w in wanted)
+
+
+def test_publisher_to_server_to_rig_to_log(tmp_path: Path) -> None:
+    sp = start_server(tmp_path, "--engage", "--duration", "22")
+    try:
+        sp.wait_state("ENGAGED", timeout=20)
+        pub = sp.publisher(
+            "--profile", "thesis-combined", "--rate", "100", "--duration", "12", "--delay", "0.2"
+        )
+        sp.proc.wait(timeout=60)  # --duration ends it
+        pub.wait(timeout=30)
+        out, _ = sp.proc.communicate()
+        assert sp.proc.returncode == 0, out
+        run = read_run(sp.log_path())
+    finally:
+        sp.close()
+    assert run.finished
+    for cls in ALL_MESSAGES:
+        assert run.topics.get(cls.TOPIC), f"no {cls.TOPIC}"
+    assert _in_order(
+        _states(run), ["STARTING", "PARKED", "ENGAGING", "ENGAGED", "PARKING", "PARKED"]
+    ), _states(run)
+    cmds = run.topics["/platform/command"]
+    L = np.array([m["lengths"] for m in cmds], dtype=float)
+    assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)
+    cue = [i for i, m in enumerate(cmds) if m["status"] == "ok"]
+    assert len(cue) > 600  # cueing for more than ten seconds
+    Lc = L[cue]
+    assert np.ptp(Lc[:, 1]) > 0.2  # the profile really moved the platform
+    # Velocity of what the enabled drives were sent (bring-up targets are ignored by CiA 402
+    # drives until operation is enabled, and the first one is not yet the measured length).
+    enabled = np.array(["bring-up" not in m["status"] for m in cmds])
+    first = int(np.argmax(enabled))
+    assert enabled[first:].all()
+    V = np.diff(L[first:], axis=0) * CFG.loop.rate_hz
+    assert np.max(np.abs(V)) <= CFG.smoother.max_velocity * 1.01
+    fb = run.topics["/platform/feedback"]
+    err = np.array([m["length_error"] for m in fb], dtype=float)[cue]
+    assert np.nanmax(np.abs(err)) < 0.03  # measured lengths follow the commands
+    pose_err = np.array([m["pose_error"] for m in fb], dtype=float)[cue]
+    assert np.nanmax(np.abs(pose_err[:, :3])) < 0.06 and np.nanmax(np.abs(pose_err[:, 3:])) < 0.02
+    inputs = [m for m in run.topics["/aircraft/input"] if m["valid"]]
+    assert len(inputs) > 500
+
+
+def test_facility_commands_and_refusals(server: ServerProcess) -> None:
+    st = server.wait_state("PARKED", timeout=15)
+    assert st["faults"] == []
+    assert server.command("reset") == {
+        "ok": False,
+        "state": "PARKED",
+        "reason": "nothing to reset in PARKED (reset leaves FAULT or ESTOP)",
+    }
+    assert server.command("park")["ok"] is True  # already parked
+    bad = server.command("fly")
+    assert bad["ok"] is False and "unknown command" in bad["reason"]
+    assert server.raw_command(b"not json")["ok"] is False
+    r = server.command("engage")
+    assert r == {"ok": True, "state": "ENGAGING", "reason": "engage requested"}
+    server.wait_state("ENGAGED", timeout=20)
+    assert server.command("engage")["reason"] == "already engaged"
+    assert server.command("estop") == {"ok": True, "state": "ESTOP", "reason": "emergency stop"}
+    refused = server.command("engage")
+    assert refused["ok"] is False and "cannot engage from ESTOP" in refused["reason"]
+    time.sleep(0.5)  # the drives finish their quick stop
+    assert server.command("reset")["ok"] is True
+    server.wait_state("PARKED", timeout=15)
+    assert server.command("engage")["ok"] is True
+    server.wait_state("ENGAGED", timeout=20)
+    assert server.command("park")["state"] == "PARKING"
+    server.wait_state("PARKED", timeout=20)
+    assert server.stop() == 0
+    run = read_run(server.log_path())
+    assert run.finished
+    seq = _states(run)
+    assert _in_order(
+        seq,
+        [
+            "PARKED",
+            "ENGAGING",
+            "ENGAGED",
+            "ESTOP",
+            "STARTING",
+            "PARKED",
+            "ENGAGED",
+            "PARKING",
+            "PARKED",
+        ],
+    ), seq
+
+
+def test_sigterm_mid_manoeuvre_parks_and_finishes_the_log(server: ServerProcess) -> None:
+    server.wait_state("PARKED", timeout=15)
+    server.command("engage")
+    server.wait_state("ENGAGED", timeout=20)
+    pub = server.publisher(
+        "--profile", "thesis-surge", "--rate", "100", "--duration", "20", "--delay", "0.1"
+    )
+    time.sleep(3.0)  # mid-surge
+    t0 = time.monotonic()
+    rc = server.stop(signal.SIGTERM, timeout=60)
+    pub.kill()
+    pub.wait()
+    assert rc == 0
+    assert time.monotonic() - t0 < 30
+    run = read_run(server.log_path())
+    assert run.finished
+    seq = _states(run)
+    assert seq[-3:] == ["PARKING", "PARKED", "STOPPED"], seq
+    reasons = [m["reason"] for m in run.topics["/server/state"]]
+    assert any("SIGTERM" in r for r in reasons)
+    L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
+    assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)
+
+
+def test_stale_input_fades_out_and_back_in(server: ServerProcess) -> None:
+    server.wait_state("PARKED", timeout=15)
+    server.command("engage")
+    server.wait_state("ENGAGED", timeout=20)
+    seq = 0
+
+    def feed(seconds: float, ax: float) -> None:
+        nonlocal seq
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            seq += 1
+            server.put(sample(seq, [ax, 0.0, 0.0]))
+            time.sleep(0.01)
+
+    feed(4.0, 1.5)
+    time.sleep(4.0)  # the publisher vanishes
+    feed(4.0, 1.5)  # and comes back
+    server.stop()
+    run = read_run(server.log_path())
+    ops = run.topics["/cueing/operator"]
+    t = np.array(run.log_times["/cueing/operator"]) / 1e9
+    pitch = np.array([m["pose"][4] for m in ops])
+    inputs = np.array(run.log_times["/aircraft/input"]) / 1e9
+    gap_start = inputs[np.argmax(np.diff(inputs))] if inputs.size > 1 else 0.0
+    gap_end = inputs[np.argmax(np.diff(inputs)) + 1]
+    assert gap_end - gap_start > 3.5
+    before = pitch[(t > gap_start - 0.5) & (t < gap_start)]
+    during = pitch[(t > gap_start + CFG.server.fade_s + 0.5) & (t < gap_end)]
+    after = pitch[(t > gap_end + CFG.server.fade_s + 0.5) & (t < gap_end + 3.5)]
+    assert before.max() > 0.02  # the tilt cue was there
+    assert np.max(np.abs(during)) < 1e-6  # faded to neutral while stale
+    assert after.max() > 0.02  # and back
+    # smoothly: no step in the operator's pitch bigger than the tilt-rate limit allows
+    assert (
+        np.max(np.abs(np.diff(pitch)))
+        < np.radians(CFG.washout.tilt_rate_limit_deg_s) / 60 * 1.5 + 1e-3
+    )
+    cmds = [m for m in run.topics["/platform/command"] if "bring-up" not in m["status"]]
+    L = np.array([m["lengths"] for m in cmds], dtype=float)
+    assert np.max(np.abs(np.diff(L, axis=0))) * 60 <= CFG.smoother.max_velocity * 1.01
+
+
+def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None:
+    server.wait_state("PARKED", timeout=15)
+    server.command("engage")
+    server.wait_state("ENGAGED", timeout=20)
+    for i in range(1, 40):  # at rest
+        server.put(sample(i, [0.0, 0.0, 0.0]))
+        time.sleep(0.01)
+    bad = [
+        b"{not json",
+        b'{"seq": 50, "t": 0.5, "accel": [NaN, 0, 0], "alpha": [0, 0, 0]}',
+        b'{"seq": 51, "t": 0.5, "accel": [1e9, 0, 0], "alpha": [0, 0, 0]}',
+        b'{"seq": 52, "t": 0.5, "accel": [1, 0], "alpha": [0, 0, 0]}',
+        b'{"seq": "x", "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0]}',
+        sample(10, [5.0, 0.0, 0.0]),  # seq went backwards
+        b'{"seq": 53, "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0], "pad": "'
+        + b"x" * 10000
+        + b'"}',
+    ]
+    for b in bad:
+        for _ in range(3):
+            server.put(b)
+            time.sleep(0.03)
+    time.sleep(0.5)
+    st = server.status()
+    server.stop()
+    run = read_run(server.log_path())
+    rejected = [m for m in run.topics["/aircraft/input"] if not m["valid"]]
+    reasons = " | ".join(m["reject_reason"] for m in rejected)
+    for needle in (
+        "not JSON",
+        "accel is not 3 finite",
+        "|accel|",
+        "list of 3",
+        "'seq' must be an integer",
+        "not after",
+        "exceeds 4096",
+    ):
+        assert needle in reasons, (needle, reasons)
+    cmds = [m for m in run.topics["/platform/command"] if m["status"] == "ok"]
+    L = np.array([m["lengths"] for m in cmds], dtype=float)
+    assert np.max(np.abs(L - L[0])) < 1e-6  # at rest, and the junk never moved it
+    assert st is None or st["rejected_samples"] >= 7
+
+
+def test_a_killed_server_leaves_a_readable_log(server: ServerProcess) -> None:
+    server.wait_state("PARKED", timeout=15)
+    server.command("engage")
+    server.wait_state("ENGAGED", timeout=20)
+    time.sleep(3.0)
+    killed_at = time.time_ns()
+    server.stop(signal.SIGKILL)
+    run = read_run(server.log_path())
+    assert not run.finished
+    last = max(max(v) for v in run.log_times.values())
+    assert killed_at - last < 1.5e9  # at most about a second lost
+    assert len(run.topics["/platform/command"]) > 100
+
+
+def test_a_drive_that_never_comes_up_is_a_named_fault(tmp_path: Path) -> None:
+    sp = start_server(tmp_path, "--sim-fault", "silent:3")
+    try:
+        st = sp.wait_state("FAULT", timeout=20)
+        assert "bring-up timed out" in st["reason"] and "drive 3 (leg 3)" in st["reason"]
+        r = sp.command("engage")
+        assert r["ok"] is False and "cannot engage from FAULT" in r["reason"]
+        r = sp.command("reset")
+        assert r["ok"] is False and "drives not healthy" in r["reason"] and "drive 3" in r["reason"]
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+
+
+def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: Path) -> None:
+    # Drive 2 sticks 8 s after the rig starts, while the platform is cueing a surge.
+    sp = start_server(tmp_path, "--engage", "--sim-fault", "stuck:2@9")
+    try:
+        sp.wait_state("ENGAGED", timeout=20)
+        pub = sp.publisher("--profile", "thesis-surge", "--rate", "100", "--duration", "15", "--delay", "0.1")
+        st = sp.wait_state("FAULT", timeout=20)
+        pub.kill()
+        pub.wait()
+        assert "drive 2 (leg 2)" in st["reason"]
+        assert sp.stop() == 0
+        run = read_run(sp.log_path())
+    finally:
+        sp.close()
+    faults = [m for m in run.topics["/server/state"] if m["state"] == "FAULT"]
+    assert faults and ("quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"])
+    L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
+    assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)
