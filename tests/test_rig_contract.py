@@ -205,3 +205,31 @@ def test_bring_up_names_the_drive_that_does_not_come_up(cfg: Config) -> None:
     a.shutdown()
     b.shutdown()
     assert math.isfinite(rig.lengths()[0])
+
+
+def test_measurement_noise_and_latency_are_as_configured(cfg: Config) -> None:
+    c = with_overrides(
+        cfg,
+        can={"interface": "virtual", "channel": "noise"},
+        rig={"noise_um": 20.0, "latency_ticks": 2, "seed": 7},
+    )
+    a, b = open_bus(c.can), open_bus(c.can)
+    rig = SimRig(b, c, initial_lengths=[START] * 6)
+    link = CanLink(a, c.can, c.loop.dt)
+    link.bring_up(step=rig.poll)
+    meas, true = [], []
+    for k in range(300):
+        target = START + 0.05 * np.sin(k / 20)
+        link.send(np.full(6, target))
+        rig.poll()
+        r = link.collect()
+        meas.append(r.lengths[0])
+        true.append(rig.lengths()[0])
+    a.shutdown()
+    b.shutdown()
+    m, t = np.array(meas[50:]), np.array(true[50:])
+    # Reported = true of two ticks before + noise of σ = 20 µm (quantised to 1 µm).
+    resid = m[2:] - t[:-2]
+    assert abs(np.mean(resid)) < 5e-6
+    assert np.std(resid) == pytest.approx(20e-6, rel=0.25)
+    assert np.std(m - t) > 3 * np.std(resid)  # without the delay the error is much larger

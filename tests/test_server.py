@@ -271,7 +271,9 @@ def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: P
     sp = start_server(tmp_path, "--engage", "--sim-fault", "stuck:2@9")
     try:
         sp.wait_state("ENGAGED", timeout=20)
-        pub = sp.publisher("--profile", "thesis-surge", "--rate", "100", "--duration", "15", "--delay", "0.1")
+        pub = sp.publisher(
+            "--profile", "thesis-surge", "--rate", "100", "--duration", "15", "--delay", "0.1"
+        )
         st = sp.wait_state("FAULT", timeout=20)
         pub.kill()
         pub.wait()
@@ -281,6 +283,8 @@ def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: P
     finally:
         sp.close()
     faults = [m for m in run.topics["/server/state"] if m["state"] == "FAULT"]
-    assert faults and ("quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"])
+    assert faults and (
+        "quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"]
+    )
     L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
     assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)

@@ -83,6 +83,7 @@ mount -t sysfs sys /sys
 mkdir -p {w}/tmp && mount -t tmpfs tmpfs {w}/tmp && export TMPDIR={w}/tmp
 M=/usr/lib/uml/modules/$(uname -r)/kernel
 for m in {mods}; do insmod "$M/$m" || echo "uml_vcan: insmod $m failed"; done
+ip link set lo up
 ip link add dev vcan0 type vcan && ip link set up vcan0 && echo "uml_vcan: vcan0 up"
 cd {shlex.quote(str(ROOT))}
 {py} -m pytest -p no:cacheprovider {args}

@@ -1,0 +1,82 @@
+"""The whole chain on a real kernel bus: a Zenoh publisher → `mcserver run` on vcan0 → the rig
+as its own `hw_bridge sim` process, each a separate process (inside tools/uml_vcan.py)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcserver.config import DEFAULT_CONFIG_PATH, load_config
+from mcserver.demo import free_port
+from mcserver.mcaplog import read_run
+
+from .conftest import require_vcan
+
+
+def _slow_host_config(path: Path) -> Path:
+    """The shipped config with the timeouts a slow UML guest needs (function, not timing)."""
+    text = DEFAULT_CONFIG_PATH.read_text()
+    text = re.sub(r"heartbeat_timeout_ms = [0-9.]+", "heartbeat_timeout_ms = 3000.0", text)
+    text = re.sub(r"missing_tpdo_ticks = [0-9]+", "missing_tpdo_ticks = 30", text)
+    text = re.sub(r"bring_up_timeout_s = [0-9.]+", "bring_up_timeout_s = 30.0", text)
+    text = re.sub(r"stale_after_ms = [0-9.]+", "stale_after_ms = 1000.0", text)
+    out = path / "slow.toml"
+    out.write_text(text)
+    load_config(out)  # still valid
+    return out
+
+
+@pytest.mark.vcan
+def test_zenoh_to_server_to_separate_rig_over_vcan(tmp_path: Path) -> None:
+    require_vcan()
+    cfg_path = _slow_host_config(tmp_path)
+    cfg = load_config(cfg_path)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    py = sys.executable
+    rig = subprocess.Popen(
+        [py, "-m", "hw_bridge", "sim", "--config", str(cfg_path), "--interface", "socketcan",
+         "--channel", "vcan0", "--initial", "2.6", "--duration", "200"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    server = pub = None
+    try:
+        assert rig.stdout is not None and "six drives" in rig.stdout.readline()
+        server = subprocess.Popen(
+            [py, "-m", "mcserver", "run", "--config", str(cfg_path), "--can-interface", "socketcan",
+             "--can-channel", "vcan0", "--zenoh-listen", ep, "--engage", "--duration", "45",
+             "--log-dir", str(tmp_path)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        time.sleep(12.0)  # bring-up and the engage move
+        pub = subprocess.Popen(
+            [py, "-m", "mcserver.publisher", "--profile", "thesis-surge", "--connect", ep,
+             "--rate", "50", "--duration", "20", "--delay", "1"],
+            stdout=subprocess.DEVNULL,
+        )  # fmt: skip
+        out, _ = server.communicate(timeout=150)
+        assert server.returncode == 0, out
+    finally:
+        for p in (pub, server, rig):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                p.wait(timeout=30)
+    run = read_run(next(tmp_path.glob("*.mcap")))
+    states = [m["state"] for m in run.topics["/server/state"]]
+    assert "ENGAGED" in states and states[-2:] == ["PARKED", "STOPPED"], (states, out)
+    cmds = run.topics["/platform/command"]
+    L = np.array([m["lengths"] for m in cmds], dtype=float)
+    assert np.all(L >= cfg.platform.leg_min) and np.all(L <= cfg.platform.leg_max)
+    cue = [i for i, m in enumerate(cmds) if m["status"] == "ok"]
+    assert len(cue) > 100
+    inputs = [m for m in run.topics.get("/aircraft/input", []) if m["valid"]]
+    assert inputs, "no input sample reached the server"
+    fb = run.topics["/platform/feedback"]
+    err = np.array([m["length_error"] for m in fb], dtype=float)[cue]
+    assert np.nanmax(np.abs(err)) < 0.05  # measured follows commanded
+    assert all(fb[i]["fk_ok"] for i in cue)

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Loop timing benchmark: ``mcserver run --sim-rig`` at 60 Hz, engaged, fed at 100 Hz by the
+profile publisher (the ``demo`` profile, looped), next to a bare sleep-to-deadline loop at the
+same rate in a process of its own, both over the same wall-clock window.
+
+    .venv/bin/python tools/bench_loop.py --duration 600 --out docs/bench-loop.json
+
+Reports ticks, overruns, lateness and compute percentiles from the server's own MCAP
+(``/server/timing``), and the bare loop's lateness, side by side. Bounded: both stop after
+``--duration`` seconds (the server parks first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mcserver.demo import free_port  # noqa: E402
+from mcserver.mcaplog import read_run  # noqa: E402
+
+BARE = r"""
+import sys, time, json
+period = 1.0 / float(sys.argv[1]); n = int(float(sys.argv[2]) / period)
+late = []
+nxt = time.monotonic() + period
+for _ in range(n):
+    now = time.monotonic()
+    if now < nxt:
+        time.sleep(nxt - now)
+    late.append((time.monotonic() - nxt) * 1e6)
+    nxt += period
+print(json.dumps(late))
+"""
+
+
+def pct(a: np.ndarray) -> dict[str, float]:
+    """Median, p99, p99.9 and max."""
+    return {
+        "median": float(np.median(a)),
+        "p99": float(np.percentile(a, 99)),
+        "p99.9": float(np.percentile(a, 99.9)),
+        "max": float(np.max(a)),
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=600.0, help="seconds of cueing (default 600)")
+    ap.add_argument("--rate", type=float, default=60.0, help="loop rate, Hz")
+    ap.add_argument("--out", default="", help="write the results as JSON here")
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="run the server's loop thread at SCHED_FIFO priority PRIO (needs root/CAP_SYS_NICE)",
+    )
+    args = ap.parse_args()
+    py = sys.executable
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with tempfile.TemporaryDirectory() as tmp:
+        config = Path(tmp) / "bench.toml"
+        text = (ROOT / "config" / "link-miles.toml").read_text()
+        config.write_text(
+            text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} ")
+        )
+        server = subprocess.Popen(
+            [py, "-m", "mcserver", "run", "--config", str(config), "--sim-rig", "--engage",
+             "--zenoh-listen", ep, "--log-dir", tmp, "--duration", f"{args.duration + 8:g}"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        time.sleep(1.0)
+        pub = subprocess.Popen(
+            [py, "-m", "mcserver.publisher", "--profile", "demo", "--loop", "--rate", "100",
+             "--connect", ep, "--delay", "6", "--duration", f"{args.duration:g}"],
+            stdout=subprocess.DEVNULL,
+        )  # fmt: skip
+        time.sleep(6.0)
+        bare = subprocess.run(
+            [py, "-c", BARE, str(args.rate), str(args.duration)],
+            capture_output=True, text=True, timeout=args.duration + 120,
+        )  # fmt: skip
+        out, _ = server.communicate(timeout=300)
+        pub.wait(timeout=60)
+        log = next(Path(tmp).glob("*.mcap"))
+        run = read_run(log)
+    timing = run.topics["/server/timing"]
+    lateness = np.array([t["lateness_us"] for t in timing])
+    compute = np.array([t["compute_us"] for t in timing])
+    cue = [m["status"] == "ok" for m in run.topics["/platform/command"]]
+    bare_late = np.array(json.loads(bare.stdout))
+    res = {
+        "command": " ".join(sys.argv),
+        "duration_s": args.duration,
+        "rate_hz": args.rate,
+        "server_ticks": len(timing),
+        "cueing_ticks": int(sum(cue)),
+        "overruns": int(timing[-1]["overruns"]),
+        "server_lateness_us": pct(lateness),
+        "server_compute_us": pct(compute),
+        "bare_loop_ticks": int(bare_late.size),
+        "bare_loop_lateness_us": pct(bare_late),
+        "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
+        "server_realtime_priority": args.realtime,
+        "lateness_p99_ratio_server_to_bare": float(
+            np.percentile(lateness, 99) / np.percentile(bare_late, 99)
+        ),
+        "server_exit": server.returncode,
+        "server_last_lines": out.strip().splitlines()[-3:],
+    }
+    text = json.dumps(res, indent=2)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    return 0 if server.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
