@@ -36,6 +36,7 @@ def zenoh_config(listen: str = "", connect: str = "") -> zenoh.Config:
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
     conf.insert_json5("connect/endpoints", json.dumps([connect] if connect else []))
+    conf.insert_json5("transport/shared_memory/enabled", "false")  # needs /dev/shm; unused
     return conf
 
 

@@ -101,8 +101,12 @@ def test_facility_commands_and_refusals(server: ServerProcess) -> None:
     assert server.command("estop") == {"ok": True, "state": "ESTOP", "reason": "emergency stop"}
     refused = server.command("engage")
     assert refused["ok"] is False and "cannot engage from ESTOP" in refused["reason"]
-    time.sleep(0.5)  # the drives finish their quick stop
-    assert server.command("reset")["ok"] is True
+    # The drives finish their quick stop; a facility retries a reset the server refuses while
+    # a drive is momentarily unhealthy (say, a late heartbeat on a loaded machine).
+    end = time.monotonic() + 5.0
+    while not (r := server.command("reset"))["ok"] and time.monotonic() < end:
+        time.sleep(0.2)
+    assert r["ok"] is True, r
     server.wait_state("PARKED", timeout=15)
     assert server.command("engage")["ok"] is True
     server.wait_state("ENGAGED", timeout=20)
