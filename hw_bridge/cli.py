@@ -34,8 +34,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     nodes = ", ".join(str(int(n)) for n in cfg.can.node_ids)
     print(
         f"hw_bridge sim: six drives (nodes {nodes}) on {args.interface}:{args.channel}, "
-        f"tick {cfg.loop.dt * 1000:.2f} ms per SYNC"
-        + (f", faults: {', '.join(args.fault)}" if args.fault else ""),
+        f"tick {cfg.loop.dt * 1000:.2f} ms per SYNC" + (f", faults: {', '.join(args.fault)}" if args.fault else ""),
         flush=True,
     )
     try:
@@ -43,8 +42,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     print(
-        f"hw_bridge sim: stopped after {rig.syncs} SYNCs, {rig.frames_in} frames in, "
-        f"{rig.bad_frames} malformed",
+        f"hw_bridge sim: stopped after {rig.syncs} SYNCs, {rig.frames_in} frames in, {rig.bad_frames} malformed",
         flush=True,
     )
     return 0
@@ -52,9 +50,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="hw_bridge", description="The hardware side of the mcserver CAN bus."
-    )
+    parser = argparse.ArgumentParser(prog="hw_bridge", description="The hardware side of the mcserver CAN bus.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim = sub.add_parser(
         "sim",
@@ -74,13 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="python-can interface (default: socketcan)",
     )  # fmt: skip
     sim.add_argument("--channel", default="vcan0", help="bus channel (default: vcan0)")
-    sim.add_argument(
-        "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (repeatable)"
-    )
+    sim.add_argument("--fault", action="append", default=[], metavar="SPEC", help="inject a fault (repeatable)")
     sim.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    sim.add_argument(
-        "--initial", type=float, metavar="M", help="initial leg length, m (default: retracted)"
-    )
+    sim.add_argument("--initial", type=float, metavar="M", help="initial leg length, m (default: retracted)")
     sim.set_defaults(func=_cmd_sim)
     return parser
 

@@ -188,9 +188,7 @@ class Rpdo:
 
     def encode(self) -> tuple[int, bytes]:
         """(COB-ID, 8 data bytes)."""
-        return RPDO_BASE + self.node, _PDO.pack(
-            self.controlword, self.target_um, self.counter & 0xFF, self.spare
-        )
+        return RPDO_BASE + self.node, _PDO.pack(self.controlword, self.target_um, self.counter & 0xFF, self.spare)
 
     @staticmethod
     def decode(can_id: int, data: bytes) -> Rpdo:
@@ -213,9 +211,7 @@ class Tpdo:
 
     def encode(self) -> tuple[int, bytes]:
         """(COB-ID, 8 data bytes)."""
-        return TPDO_BASE + self.node, _PDO.pack(
-            self.statusword, self.actual_um, self.counter & 0xFF, self.error_flags
-        )
+        return TPDO_BASE + self.node, _PDO.pack(self.statusword, self.actual_um, self.counter & 0xFF, self.error_flags)
 
     @staticmethod
     def decode(can_id: int, data: bytes) -> Tpdo:

@@ -103,9 +103,7 @@ class SimRig:
             return
         t = self.time
         if isinstance(frame, Tpdo):
-            drop = next(
-                (f for f in self.faults if f.kind == "drop" and f.hits(node) and f.active(t)), None
-            )
+            drop = next((f for f in self.faults if f.kind == "drop" and f.hits(node) and f.active(t)), None)
             if drop is not None and self.rng.random() < drop.value:
                 return
             can_id, data = frame.encode()

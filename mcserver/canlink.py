@@ -64,9 +64,7 @@ class LinkError(McServerError):
     """The CAN link cannot be opened or brought up."""
 
 
-def open_bus(
-    cfg: CanConfig, channel: str | None = None, interface: str | None = None
-) -> can.BusABC:
+def open_bus(cfg: CanConfig, channel: str | None = None, interface: str | None = None) -> can.BusABC:
     """Open the python-can bus the config names; a one-line :class:`LinkError` if it cannot."""
     iface = interface or cfg.interface
     chan = channel or cfg.channel
@@ -134,9 +132,7 @@ class CanLink:
         self._heartbeat_lost: set[int] = set()
 
     # --- per tick ------------------------------------------------------------------------------
-    def send(
-        self, lengths: Arr, controlword: int | Sequence[int] = CW_ENABLE_OPERATION
-    ) -> list[str]:
+    def send(self, lengths: Arr, controlword: int | Sequence[int] = CW_ENABLE_OPERATION) -> list[str]:
         """Six RPDOs (legs 1..6) and SYNC; ``controlword`` for all or per leg. Returns the send
         failures (empty when all went)."""
         self.counter = (self.counter + 1) & 0xFF
@@ -152,9 +148,7 @@ class CanLink:
 
     def _send(self, can_id: int, data: bytes) -> list[str]:
         try:
-            self.bus.send(
-                can.Message(arbitration_id=can_id, data=data, is_extended_id=False), timeout=0.0
-            )
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False), timeout=0.0)
         except can.CanOperationError as e:
             self.send_failures += 1
             return [f"CAN send of 0x{can_id:03X} failed: {e}"]
@@ -189,8 +183,7 @@ class CanLink:
                     e = Emcy.decode(can_id, data)
                     if e.error_code != 0:
                         faults.append(
-                            self._name(e.node)
-                            + f": EMCY 0x{e.error_code:04X} (register 0x{e.error_register:02X})"
+                            self._name(e.node) + f": EMCY 0x{e.error_code:04X} (register 0x{e.error_register:02X})"
                         )
                 elif HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:
                     h = Heartbeat.decode(can_id, data)
@@ -218,18 +211,13 @@ class CanLink:
                 continue
             t = answered[node]
             if self.sent_sync and t.counter != self.counter:
-                faults.append(
-                    self._name(node) + f": counter {t.counter} does not echo {self.counter}"
-                )
+                faults.append(self._name(node) + f": counter {t.counter} does not echo {self.counter}")
             self.statuswords[i] = t.statusword
             self.states[i] = drive_state(t.statusword)
             lengths[i] = float(self.retracted[i]) + um_to_metres(t.actual_um)
             if self.states[i] == DriveState.FAULT:
                 faults.append(self._name(node) + ": drive in FAULT")
-            if (
-                t.statusword & Statusword.FOLLOWING_ERROR
-                or t.error_flags & ErrorFlags.FOLLOWING_ERROR
-            ):
+            if t.statusword & Statusword.FOLLOWING_ERROR or t.error_flags & ErrorFlags.FOLLOWING_ERROR:
                 faults.append(self._name(node) + ": following error")
             if t.error_flags & ErrorFlags.STROKE_LIMIT:
                 faults.append(self._name(node) + ": target outside the stroke")
@@ -287,15 +275,10 @@ class CanLink:
             reading = self.collect()
             if reading.all_enabled and np.all(np.isfinite(reading.lengths)):
                 return reading
-        missing = [
-            self._name(n)
-            for i, n in enumerate(self.nodes)
-            if self.states[i] != DriveState.OPERATION_ENABLED
-        ]
+        missing = [self._name(n) for i, n in enumerate(self.nodes) if self.states[i] != DriveState.OPERATION_ENABLED]
         why = f" ({'; '.join(reading.faults[:3])})" if reading.faults else ""
         raise LinkError(
-            f"bring-up: {', '.join(missing)} not in operation enabled after "
-            f"{self.cfg.bring_up_timeout_s:g} s{why}"
+            f"bring-up: {', '.join(missing)} not in operation enabled after {self.cfg.bring_up_timeout_s:g} s{why}"
         )
 
     def _settle(self, step: Callable[[], object] | None) -> None:

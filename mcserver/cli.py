@@ -89,6 +89,61 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args.config, args.duration, args.log_dir)
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import replay
+
+    cfg = load_config(args.config) if args.config else None
+    s = replay(args.run, args.out, cfg)
+    state = "finished" if s.recorded_finished else "UNFINISHED (a crashed run): read as far as it goes"
+    print(
+        f"recording {s.source}: {state}; recovered {s.ticks} ticks ({s.recorded_duration_s:.2f} s), {s.samples} samples"
+    )
+    print(f"replayed with the config of {s.config_from} in {s.wall_s:.2f} s")
+    print(f"log: {s.out}")
+    return 0
+
+
+def _add_replay(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    rp = sub.add_parser(
+        "replay",
+        help="feed a recorded run's samples through the step again (same or another config)",
+        description="Feed the recorded /aircraft/input samples, at the ticks they were used, "
+        "through the same tick step with the simulated legs in lockstep, starting engaged at "
+        "neutral. With the recording's own config (the default) a simulate recording is "
+        "reproduced bit for bit; with --config, a new run to compare (mcserver report A B). "
+        "Unfinished recordings (a crashed run) are read as far as they go.",
+    )
+    rp.add_argument("run", metavar="RUN.mcap", help="the recording")
+    rp.add_argument("--out", required=True, metavar="OUT.mcap", help="the log to write")
+    rp.add_argument("--config", metavar="FILE", help="replay with this config instead of the recorded one")
+    rp.set_defaults(func=_cmd_replay)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import report
+
+    if len(args.runs) > 2:
+        print("mcserver: error: report takes one or two runs", file=sys.stderr)
+        return 2
+    report(args.runs, args.out)
+    print(f"report: {args.out}/report.md, report.json and plots")
+    return 0
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    rp = sub.add_parser(
+        "report",
+        help="metrics (envelope, vestibular error, false cues, tracking, timing) and plots of runs",
+        description="Write a Markdown + JSON summary and PNG plots of one run, or of two side "
+        "by side and overlaid: envelope used, clamp time, pilot-vs-operator vestibular error "
+        "per axis (RMS, correlation, lag), sustained-cue sign reversals, false cues above one "
+        "threshold unit, peak tilt and tilt rate, FK and tracking errors, loop timing.",
+    )
+    rp.add_argument("runs", nargs="+", metavar="RUN.mcap", help="one or two logs")
+    rp.add_argument("--out", required=True, metavar="DIR", help="where report.md/json and the plots go")
+    rp.set_defaults(func=_cmd_report)
+
+
 def _add_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     run = sub.add_parser(
         "run",
@@ -107,29 +162,20 @@ def _add_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         metavar="EP",
         help="listen on this Zenoh endpoint (default tcp/127.0.0.1:7447)",
     )
-    z.add_argument(
-        "--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead"
-    )
-    run.add_argument(
-        "--can-interface", choices=("socketcan", "virtual"), help="python-can interface"
-    )
+    z.add_argument("--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead")
+    run.add_argument("--can-interface", choices=("socketcan", "virtual"), help="python-can interface")
     run.add_argument("--can-channel", metavar="CH", help="CAN channel (can0, vcan0, ...)")
-    run.add_argument(
-        "--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus"
-    )
+    run.add_argument("--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus")
     run.add_argument(
         "--sim-fault",
         action="append",
         default=[],
         metavar="SPEC",
-        help="with --sim-rig: inject a drive fault, KIND[:NODE][:VALUE][@SECONDS] "
-        "(see hw_bridge sim --help)",
+        help="with --sim-rig: inject a drive fault, KIND[:NODE][:VALUE][@SECONDS] (see hw_bridge sim --help)",
     )
     run.add_argument("--log-dir", metavar="DIR", help="where the run's MCAP goes (default: runs/)")
     run.add_argument("--engage", action="store_true", help="engage as soon as the drives are up")
-    run.add_argument(
-        "--duration", type=_positive, metavar="S", help="park and exit after S seconds"
-    )
+    run.add_argument("--duration", type=_positive, metavar="S", help="park and exit after S seconds")
     run.set_defaults(func=_cmd_run)
 
 
@@ -142,12 +188,8 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
         "print where the log is and a few figures from it.",
     )
     demo.add_argument("--config", metavar="FILE", help="config TOML (default: the shipped one)")
-    demo.add_argument(
-        "--duration", type=_positive, default=32.0, metavar="S", help="run time (default 32)"
-    )
-    demo.add_argument(
-        "--log-dir", metavar="DIR", default="runs", help="where the log goes (default runs/)"
-    )
+    demo.add_argument("--duration", type=_positive, default=32.0, metavar="S", help="run time (default 32)")
+    demo.add_argument("--log-dir", metavar="DIR", default="runs", help="where the log goes (default runs/)")
     demo.set_defaults(func=_cmd_demo)
 
 
@@ -191,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.set_defaults(func=_cmd_simulate)
     _add_run(sub)
+    _add_replay(sub)
+    _add_report(sub)
     _add_demo(sub)
     return parser
 

@@ -76,9 +76,7 @@ class PlatformConfig:
         default=0.08,
         metadata=_rng(0.0, 1.0, doc="commands stay this far inside each stroke end, m"),
     )
-    leg_knee: float = field(
-        default=0.05, metadata=_rng(0.001, 1.0, doc="width of the soft leg saturation, m")
-    )
+    leg_knee: float = field(default=0.05, metadata=_rng(0.001, 1.0, doc="width of the soft leg saturation, m"))
     operator_offset: tuple[float, ...] = field(
         default=(0.0, 0.0, 3.0),
         metadata=_rng(-20.0, 20.0, (3,), "yd: platform centre from the operator's CP, m"),
@@ -120,9 +118,7 @@ class PilotConfig:
     centre_of_rotation_accel: tuple[float, ...] = field(
         default=(0.0, 0.0, 0.0), metadata=_rng(-10.0, 10.0, (3,), "d²(crx)/dt², m/s²")
     )
-    position: tuple[float, ...] = field(
-        default=(1.5, 0.0, -1.0), metadata=_rng(-200.0, 200.0, (3,), "px, m")
-    )
+    position: tuple[float, ...] = field(default=(1.5, 0.0, -1.0), metadata=_rng(-200.0, 200.0, (3,), "px, m"))
 
 
 @dataclass(frozen=True)
@@ -132,12 +128,8 @@ class WashoutConfig:
     hp_omega: tuple[float, ...] = field(
         default=(0.4, 0.4, 0.4), metadata=_rng(0.001, 100.0, (3,), "specific-force HP ω, rad/s")
     )
-    hp_zeta: tuple[float, ...] = field(
-        default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "specific-force HP ζ")
-    )
-    kat: tuple[float, ...] = field(
-        default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAT translational gain")
-    )
+    hp_zeta: tuple[float, ...] = field(default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "specific-force HP ζ"))
+    kat: tuple[float, ...] = field(default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAT translational gain"))
     position_omega: tuple[float, ...] = field(
         default=(1.0, 1.0, 1.0),
         metadata=_rng(0.001, 100.0, (3,), "position washout ωn, rad/s (eq. 3.2-11)"),
@@ -158,12 +150,8 @@ class WashoutConfig:
     rot_hp_omega: tuple[float, ...] = field(
         default=(0.4, 0.4, 0.4), metadata=_rng(0.001, 100.0, (3,), "rotational HP ω, rad/s")
     )
-    rot_hp_zeta: tuple[float, ...] = field(
-        default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "rotational HP ζ")
-    )
-    kar: tuple[float, ...] = field(
-        default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAR rotational gain")
-    )
+    rot_hp_zeta: tuple[float, ...] = field(default=(0.8, 0.8, 0.8), metadata=_rng(0.05, 10.0, (3,), "rotational HP ζ"))
+    kar: tuple[float, ...] = field(default=(0.6, 0.6, 0.6), metadata=_rng(0.0, 2.0, (3,), "KAR rotational gain"))
     subtract_platform_gravity: bool = field(
         default=True,
         metadata={"doc": "subtract the gravity of the platform attitude (without tilt)"},
@@ -196,9 +184,7 @@ class ActuatorConfig:
     @property
     def time_constant(self) -> float:
         """τ = (A + kl·μ/A)/(k·kv), s (eq. 2.7-3)."""
-        return (self.area + self.leakage * self.viscosity / self.area) / (
-            self.current_gain * self.valve_gain
-        )
+        return (self.area + self.leakage * self.viscosity / self.area) / (self.current_gain * self.valve_gain)
 
 
 @dataclass(frozen=True)
@@ -224,9 +210,7 @@ class InputConfig:
     max_accel: float = field(default=100.0, metadata=_rng(1.0, 1e4, doc="|accel|, m/s²"))
     max_alpha: float = field(default=20.0, metadata=_rng(0.1, 1e4, doc="|alpha|, rad/s²"))
     max_omega: float = field(default=5.0, metadata=_rng(0.1, 1e3, doc="|omega|, rad/s"))
-    max_pitch: float = field(
-        default=1.4, metadata=_rng(0.1, 1.5607, doc="|pitch| (Euler singularity), rad")
-    )
+    max_pitch: float = field(default=1.4, metadata=_rng(0.1, 1.5607, doc="|pitch| (Euler singularity), rad"))
 
 
 @dataclass(frozen=True)
@@ -249,16 +233,12 @@ class CanConfig:
     heartbeat_timeout_ms: float = field(
         default=250.0, metadata=_rng(1.0, 10_000.0, doc="a drive silent this long is lost, ms")
     )
-    bring_up_timeout_s: float = field(
-        default=2.0, metadata=_rng(0.05, 60.0, doc="NMT start to operation enabled, s")
-    )
+    bring_up_timeout_s: float = field(default=2.0, metadata=_rng(0.05, 60.0, doc="NMT start to operation enabled, s"))
     missing_tpdo_ticks: int = field(
         default=2,
         metadata=_rng(1, 1000, doc="a drive's TPDO missing this many ticks in a row is a fault"),
     )
-    max_frames_per_tick: int = field(
-        default=200, metadata=_rng(10, 100_000, doc="more in one tick is a bus flood")
-    )
+    max_frames_per_tick: int = field(default=200, metadata=_rng(10, 100_000, doc="more in one tick is a bus flood"))
 
 
 @dataclass(frozen=True)
@@ -273,9 +253,7 @@ class RigConfig:
         default=3, metadata=_rng(1, 10_000, doc="ticks over the window before the drive faults")
     )
     noise_um: float = field(default=0.0, metadata=_rng(0.0, 10_000.0, doc="measurement σ, µm"))
-    latency_ticks: int = field(
-        default=0, metadata=_rng(0, 100, doc="measurement latency, ticks (0 = this SYNC)")
-    )
+    latency_ticks: int = field(default=0, metadata=_rng(0, 100, doc="measurement latency, ticks (0 = this SYNC)"))
     quick_stop_decel: float = field(default=5.0, metadata=_rng(0.1, 100.0, doc="m/s²"))
     seed: int = field(default=0, metadata=_rng(0, 2**31 - 1, doc="noise and fault RNG seed"))
 
@@ -289,16 +267,12 @@ class ServerConfig:
         default="tcp/127.0.0.1:7447",
         metadata={"doc": "Zenoh endpoint to listen on ('' for none); never multicast"},
     )
-    zenoh_connect: str = field(
-        default="", metadata={"doc": "Zenoh endpoint to connect to ('' for none)"}
-    )
+    zenoh_connect: str = field(default="", metadata={"doc": "Zenoh endpoint to connect to ('' for none)"})
     stale_after_ms: float = field(
         default=100.0, metadata=_rng(1.0, 60_000.0, doc="no valid sample this long: fade out")
     )
     fade_s: float = field(default=1.5, metadata=_rng(0.05, 60.0, doc="cue fade in/out time, s"))
-    max_payload_bytes: int = field(
-        default=4096, metadata=_rng(64, 1_000_000, doc="larger input samples are rejected")
-    )
+    max_payload_bytes: int = field(default=4096, metadata=_rng(64, 1_000_000, doc="larger input samples are rejected"))
     engage_velocity: float = field(default=0.15, metadata=_rng(0.001, 5.0, doc="m/s"))
     engage_acceleration: float = field(default=0.5, metadata=_rng(0.01, 50.0, doc="m/s²"))
     engage_jerk: float = field(default=5.0, metadata=_rng(0.1, 1e4, doc="m/s³"))
@@ -308,12 +282,8 @@ class ServerConfig:
     )
     status_hz: float = field(default=10.0, metadata=_rng(0.1, 1000.0, doc="status publish rate"))
     log_dir: str = field(default="runs", metadata={"doc": "where run logs go"})
-    log_queue: int = field(
-        default=8192, metadata=_rng(16, 10_000_000, doc="records queued for the writer")
-    )
-    realtime_priority: int = field(
-        default=0, metadata=_rng(0, 99, doc="SCHED_FIFO priority (0: do not ask)")
-    )
+    log_queue: int = field(default=8192, metadata=_rng(16, 10_000_000, doc="records queued for the writer"))
+    realtime_priority: int = field(default=0, metadata=_rng(0, 99, doc="SCHED_FIFO priority (0: do not ask)"))
     cpu: int = field(default=-1, metadata=_rng(-1, 1023, doc="pin the loop to this CPU (-1: no)"))
     lock_memory: bool = field(default=False, metadata={"doc": "mlockall the process"})
 
@@ -371,9 +341,7 @@ def _check_array(name: str, value: Any, shape: tuple[int, ...], lo: float, hi: f
     if not isinstance(value, list | tuple) or len(value) != shape[0]:
         raise ConfigError(f"{name} (={_fmt(value)}) must be a list of {shape[0]} values")
     if len(shape) == 1:
-        return tuple(
-            float(_check_number(f"{name}[{i}]", v, lo, hi, False)) for i, v in enumerate(value)
-        )
+        return tuple(float(_check_number(f"{name}[{i}]", v, lo, hi, False)) for i, v in enumerate(value))
     return tuple(_check_array(f"{name}[{i}]", v, shape[1:], lo, hi) for i, v in enumerate(value))
 
 
@@ -383,9 +351,7 @@ def _build_section(cls: type[T], name: str, table: Any) -> T:
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(table) - set(fields))
     if unknown:
-        raise ConfigError(
-            f"{name}.{unknown[0]} is not a known setting (known: {', '.join(sorted(fields))})"
-        )
+        raise ConfigError(f"{name}.{unknown[0]} is not a known setting (known: {', '.join(sorted(fields))})")
     values: dict[str, Any] = {}
     for key, raw in table.items():
         f = fields[key]
@@ -416,13 +382,10 @@ def _build_section(cls: type[T], name: str, table: Any) -> T:
 def _check_cross(cfg: Config) -> None:
     p = cfg.platform
     if p.leg_min >= p.leg_max:
-        raise ConfigError(
-            f"platform.leg_min (={p.leg_min}) must be below platform.leg_max (={p.leg_max})"
-        )
+        raise ConfigError(f"platform.leg_min (={p.leg_min}) must be below platform.leg_max (={p.leg_max})")
     if p.command_max - p.command_min < 2 * p.leg_knee:
         raise ConfigError(
-            f"platform.stroke_margin (={p.stroke_margin}) leaves no usable stroke "
-            f"between {p.leg_min} and {p.leg_max} m"
+            f"platform.stroke_margin (={p.stroke_margin}) leaves no usable stroke between {p.leg_min} and {p.leg_max} m"
         )
     for i in range(6):
         if not p.pose_low[i] < 0.0 < p.pose_high[i]:
@@ -474,12 +437,8 @@ def parse_config(text: str, source: str = "<string>") -> Config:
         raise ConfigError(f"{source}: not valid TOML: {e}") from e
     unknown = sorted(set(data) - set(_SECTIONS))
     if unknown:
-        raise ConfigError(
-            f"[{unknown[0]}] is not a known section (known: {', '.join(sorted(_SECTIONS))})"
-        )
-    sections: dict[str, Any] = {
-        name: _build_section(cls, name, data.get(name, {})) for name, cls in _SECTIONS.items()
-    }
+        raise ConfigError(f"[{unknown[0]}] is not a known section (known: {', '.join(sorted(_SECTIONS))})")
+    sections: dict[str, Any] = {name: _build_section(cls, name, data.get(name, {})) for name, cls in _SECTIONS.items()}
     cfg = Config(**sections, source=source, text=text)
     _check_cross(cfg)
     return cfg
@@ -490,6 +449,29 @@ def default_config() -> Config:
     cfg = Config()
     _check_cross(cfg)
     return cfg
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def to_toml(cfg: Config) -> str:
+    """The effective configuration as TOML (what logs embed); ``parse_config`` reads it back
+    to an equal config."""
+    lines = [f"# mcserver effective configuration (from {cfg.source or 'built-in defaults'})"]
+    for name in _SECTIONS:
+        lines.append(f"\n[{name}]")
+        for f in dataclasses.fields(getattr(cfg, name)):
+            lines.append(f"{f.name} = {_toml_value(getattr(getattr(cfg, name), f.name))}")
+    return "\n".join(lines) + "\n"
 
 
 def with_overrides(cfg: Config, **sections: dict[str, Any]) -> Config:

@@ -47,8 +47,7 @@ def summarise(path: Path, leg_min: float, leg_max: float) -> list[str]:
         f"lateness p99 {np.percentile(lateness, 99):.0f} µs, worst {lateness.max():.0f} µs; "
         f"compute median {np.median(compute):.0f} µs, p99 {np.percentile(compute, 99):.0f} µs",
         "stroke used per leg while cueing (% of "
-        f"{leg_min}..{leg_max} m): "
-        + ", ".join(f"{a:.0f}-{b:.0f}" for a, b in zip(used_lo, used_hi, strict=True)),
+        f"{leg_min}..{leg_max} m): " + ", ".join(f"{a:.0f}-{b:.0f}" for a, b in zip(used_lo, used_hi, strict=True)),
         f"surge cue correlation, pilot vs operator otolith: {corr:.2f}",
     ]
 

@@ -66,7 +66,5 @@ class Envelope:
     def hard_check(self, lengths: Arr) -> bool:
         """True when every commanded length is finite and inside the physical stroke."""
         return bool(
-            np.all(np.isfinite(lengths))
-            and np.all(lengths >= self.leg_min)
-            and np.all(lengths <= self.leg_max)
+            np.all(np.isfinite(lengths)) and np.all(lengths >= self.leg_min) and np.all(lengths <= self.leg_max)
         )

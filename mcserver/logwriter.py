@@ -32,9 +32,7 @@ class LogWriter:
         queue_size: int,
     ):
         self.path = path
-        self.q: queue.Queue[tuple[Sequence[Message], int] | object] = queue.Queue(
-            maxsize=queue_size
-        )
+        self.q: queue.Queue[tuple[Sequence[Message], int] | object] = queue.Queue(maxsize=queue_size)
         self.dropped = 0  # records the loop could not queue
         self.failed_writes = 0  # messages the writer could not write
         self.error = ""
@@ -49,9 +47,7 @@ class LogWriter:
     def _fail(self, why: str) -> None:
         if not self.error:
             self.error = why
-            print(
-                f"mcserver: LOGGING DEGRADED: {why}; motion continues", file=sys.stderr, flush=True
-            )
+            print(f"mcserver: LOGGING DEGRADED: {why}; motion continues", file=sys.stderr, flush=True)
 
     def put(self, messages: Sequence[Message], log_time_ns: int) -> bool:
         """Queue one tick's messages; never blocks. False (and counted) when the queue is full."""

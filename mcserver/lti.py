@@ -114,9 +114,7 @@ class DiscreteFilter:
         self.x = np.zeros_like(self.Bd)  # state, (channels, n)
 
     @classmethod
-    def same(
-        cls, num: Sequence[float], den: Sequence[float], dt: float, channels: int
-    ) -> DiscreteFilter:
+    def same(cls, num: Sequence[float], den: Sequence[float], dt: float, channels: int) -> DiscreteFilter:
         """The same filter on ``channels`` channels."""
         return cls([num] * channels, [den] * channels, dt)
 

@@ -52,9 +52,7 @@ class McapLog:
         self._closed = False
         now = time.time_ns()
         if config_text:
-            self._writer.add_attachment(
-                now, now, "config.toml", "application/toml", config_text.encode()
-            )
+            self._writer.add_attachment(now, now, "config.toml", "application/toml", config_text.encode())
         self._writer.add_metadata("mcserver", dict(metadata or {}))
         for cls in ALL_MESSAGES:  # register all up front: readers see every topic's schema
             self._channel(cls)
@@ -62,9 +60,7 @@ class McapLog:
     def _channel(self, cls: type[Message]) -> int:
         cid = self._channels.get(cls.TOPIC)
         if cid is None:
-            sid = self._writer.register_schema(
-                cls.SCHEMA_NAME, "jsonschema", json.dumps(cls.json_schema()).encode()
-            )
+            sid = self._writer.register_schema(cls.SCHEMA_NAME, "jsonschema", json.dumps(cls.json_schema()).encode())
             cid = self._writer.register_channel(cls.TOPIC, "json", sid)
             self._channels[cls.TOPIC] = cid
             self._seq[cls.TOPIC] = 0

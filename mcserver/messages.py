@@ -138,6 +138,9 @@ class AircraftInput(Message):
     age_ms: float
     valid: bool
     reject_reason: str
+    fresh: bool  # a new sample arrived this tick (else the last one is held)
+    omega_given: bool  # omega came with the sample (else integrated)
+    euler_given: bool  # euler came with the sample (else integrated)
 
 
 @dataclass
@@ -222,6 +225,7 @@ class ServerTiming(Message):
     lateness_us: float
     compute_us: float
     overruns: int
+    log_dropped: int  # records the loop could not hand to the writer (queue full)
 
 
 @dataclass

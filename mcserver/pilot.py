@@ -25,9 +25,7 @@ from .frames import body_rates_to_euler_rates
 Arr = NDArray[np.float64]
 
 
-def pilot_acceleration(
-    accel_cr: Arr, omega: Arr, alpha: Arr, r: Arr, r_dot: Arr, r_ddot: Arr
-) -> Arr:
+def pilot_acceleration(accel_cr: Arr, omega: Arr, alpha: Arr, r: Arr, r_dot: Arr, r_ddot: Arr) -> Arr:
     """Acceleration of the pilot's CP in body axes (eq. 2.3-2), m/s².
 
     ``accel_cr``: acceleration of CR (m/s²); ``omega``: body rates (rad/s); ``alpha``: body
@@ -35,9 +33,7 @@ def pilot_acceleration(
     rates in the fuselage frame (m, m/s, m/s²).
     """
     w_r = _cross(omega, r)
-    out: Arr = (
-        accel_cr + r_ddot + 2.0 * _cross(omega, r_dot) + _cross(alpha, r) + _cross(omega, w_r)
-    )
+    out: Arr = accel_cr + r_ddot + 2.0 * _cross(omega, r_dot) + _cross(alpha, r) + _cross(omega, w_r)
     return out
 
 
@@ -65,9 +61,7 @@ class PilotMotion:
         self.omega = np.zeros(3)
         self.euler = np.zeros(3)
 
-    def update(
-        self, accel: Arr, alpha: Arr, omega: Arr | None, euler: Arr | None
-    ) -> tuple[Arr, Arr, Arr]:
+    def update(self, accel: Arr, alpha: Arr, omega: Arr | None, euler: Arr | None) -> tuple[Arr, Arr, Arr]:
         """Pilot acceleration, body rates and attitude for this tick, then integrate ahead.
 
         Given rates/attitude replace the integrated ones (and the integration carries on from

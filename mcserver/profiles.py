@@ -201,17 +201,13 @@ def load_csv(path: str | Path) -> Profile:
         header = tuple(h.strip() for h in (reader.fieldnames or ()))
         missing = [h for h in CSV_REQUIRED if h not in header]
         if missing:
-            raise ProfileError(
-                f"{p}: header lacks {', '.join(missing)} (needs {','.join(CSV_REQUIRED)})"
-            )
+            raise ProfileError(f"{p}: header lacks {', '.join(missing)} (needs {','.join(CSV_REQUIRED)})")
         reader.fieldnames = list(header)
         has_omega = all(h in header for h in CSV_OMEGA)
         has_euler = all(h in header for h in CSV_EULER)
         rows: list[list[float]] = []
         for line, row in enumerate(reader, start=2):
-            keys = (
-                CSV_REQUIRED + (CSV_OMEGA if has_omega else ()) + (CSV_EULER if has_euler else ())
-            )
+            keys = CSV_REQUIRED + (CSV_OMEGA if has_omega else ()) + (CSV_EULER if has_euler else ())
             rows.append(_floats(row, keys, line, p))
     if not rows:
         raise ProfileError(f"{p}: no data rows")
@@ -248,9 +244,7 @@ def write_csv(profile: Profile, path: str | Path) -> None:
             w.writerow([repr(float(x)) for x in row])
 
 
-def resolve(
-    profile: str | None, csv_path: str | None, dt: float, duration: float | None
-) -> Profile:
+def resolve(profile: str | None, csv_path: str | None, dt: float, duration: float | None) -> Profile:
     """The profile a command line asks for: a built-in name or a CSV path (exactly one)."""
     if (profile is None) == (csv_path is None):
         raise ProfileError("give exactly one of --profile NAME or --input CSV")

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .canlink import CanLink, LinkReading, open_bus
-from .config import Config, SmootherConfig
+from .config import Config, SmootherConfig, to_toml
 from .guard import AircraftSample, parse_sample
 from .logwriter import LogWriter
 from .messages import AircraftInput, Message, PlatformCommand, ServerState, ServerTiming
@@ -162,14 +162,10 @@ class Server:
             "platform": s.platform,
             "rate_hz": repr(cfg.loop.rate_hz),
             "config_source": cfg.source,
-            "can": "sim-rig (virtual)"
-            if opts.sim_rig
-            else f"{cfg.can.interface}:{cfg.can.channel}",
+            "can": "sim-rig (virtual)" if opts.sim_rig else f"{cfg.can.interface}:{cfg.can.channel}",
             "mcserver_version": __version__,
         }
-        self.writer = LogWriter(
-            self.log_path, config_text=cfg.text, metadata=meta, queue_size=s.log_queue
-        )
+        self.writer = LogWriter(self.log_path, config_text=to_toml(cfg), metadata=meta, queue_size=s.log_queue)
         self.link.start_nodes()
         self._transition(State.STARTING, "bring-up: NMT start, CiA 402 enable sequence")
 
@@ -224,9 +220,7 @@ class Server:
             self._transition(State.FAULT, f"{reason}; quick stop (feedback not trustworthy)")
 
     def _active_smoother(self) -> LegSmoother:
-        if self.state in (State.ENGAGED,) or (
-            self.state == State.PARKING and self.parking_phase == 0
-        ):
+        if self.state in (State.ENGAGED,) or (self.state == State.PARKING and self.parking_phase == 0):
             return self.core.smoother
         return self.mover
 
@@ -241,9 +235,7 @@ class Server:
     def _begin_parking(self, why: str) -> None:
         self.parking_phase = 0 if self.state == State.ENGAGED else 1
         if self.parking_phase == 1:
-            self.mover.reset_state(
-                self.mover.position, self.mover.velocity, self.mover.acceleration
-            )
+            self.mover.reset_state(self.mover.position, self.mover.velocity, self.mover.acceleration)
         self._transition(State.PARKING, why)
 
     # --- commands --------------------------------------------------------------------------
@@ -255,9 +247,7 @@ class Server:
                 self.quick_stopping = True
                 self._transition(State.ESTOP, "estop command: quick stop")
             elif c.cmd == "engage":
-                self.mover.reset_state(
-                    self.mover.position, self.mover.velocity, self.mover.acceleration
-                )
+                self.mover.reset_state(self.mover.position, self.mover.velocity, self.mover.acceleration)
                 self._transition(State.ENGAGING, "engage command: moving to neutral")
             elif c.cmd == "park":
                 self._begin_parking("park command")
@@ -318,9 +308,7 @@ class Server:
         self.reading = r
         measured = r.lengths if np.all(np.isfinite(r.lengths)) else None
         stale = (now - self.last_valid_t) * 1000.0 > self.cfg.server.stale_after_ms
-        cueing = self.state == State.ENGAGED or (
-            self.state == State.PARKING and self.parking_phase == 0
-        )
+        cueing = self.state == State.ENGAGED or (self.state == State.PARKING and self.parking_phase == 0)
         want = 1.0 if (self.state == State.ENGAGED and not stale) else 0.0
         gain = self._update_gain(now, want) if cueing else 0.0
         age_ms = (now - self.sample_seen_t) * 1000.0
@@ -331,7 +319,7 @@ class Server:
             self.rejected += 1
             record.aircraft = AircraftInput(
                 -1, math.nan, [math.nan] * 3, [math.nan] * 3, [math.nan] * 3, [math.nan] * 3,
-                0.0, False, parse_reason,
+                0.0, False, parse_reason, True, False, False,
             )  # fmt: skip
         elif sample is not None and not record.aircraft.valid:
             self.rejected += 1
@@ -379,10 +367,7 @@ class Server:
             return self.mover.update(self.mover.position).position, CW_ENABLE_OPERATION, "parked"
         if st == State.ENGAGING:
             out = self.mover.update(self.neutral)
-            if (
-                np.max(np.abs(out.position - self.neutral)) < 1e-5
-                and np.max(np.abs(out.velocity)) < 1e-4
-            ):
+            if np.max(np.abs(out.position - self.neutral)) < 1e-5 and np.max(np.abs(out.velocity)) < 1e-4:
                 self.core.reset(self.neutral)
                 self._gain_lin = 0.0
                 self._transition(State.ENGAGED, "at neutral: cueing (fading in)")
@@ -406,10 +391,7 @@ class Server:
                 else:
                     return np.asarray(cmd.lengths), CW_ENABLE_OPERATION, "fading out"
             out = self.mover.update(self.park)
-            if (
-                np.max(np.abs(out.position - self.park)) < 1e-5
-                and np.max(np.abs(out.velocity)) < 1e-4
-            ):
+            if np.max(np.abs(out.position - self.park)) < 1e-5 and np.max(np.abs(out.velocity)) < 1e-4:
                 self._transition(State.PARKED, "at park")
             return out.position, CW_ENABLE_OPERATION, "park move"
         # FAULT with trustworthy feedback: controlled descent to park.
@@ -445,14 +427,11 @@ class Server:
             "reason": self.reason,
             "faults": r.faults[:6] if r else [],
             "tick": self.tick_no,
-            "lengths": [
-                round(float(x), 6) if math.isfinite(x) else None for x in (r.lengths if r else [])
-            ],
+            "lengths": [round(float(x), 6) if math.isfinite(x) else None for x in (r.lengths if r else [])],
             "pose": [round(float(x), 6) for x in fb_pose],
             "overruns": self.overruns,
             "rejected_samples": self.rejected,
-            "input_stale": (time.monotonic() - self.last_valid_t) * 1000
-            > self.cfg.server.stale_after_ms,
+            "input_stale": (time.monotonic() - self.last_valid_t) * 1000 > self.cfg.server.stale_after_ms,
             "cue_gain": round(self.gain, 4),
             "log": str(self.log_path),
             "log_dropped": self.writer.dropped,
@@ -498,15 +477,18 @@ class Server:
                 if self.exit_requested:
                     if exit_deadline == math.inf:
                         exit_deadline = start + 60.0
-                    if (
-                        self.state in (State.PARKED, State.FAULT, State.ESTOP)
-                        or start > exit_deadline
-                    ):
+                    if self.state in (State.PARKED, State.FAULT, State.ESTOP) or start > exit_deadline:
                         break
                 msgs = self.tick(start)
                 compute = time.monotonic() - start
                 msgs.append(
-                    ServerTiming(self.tick_no, lateness * 1e6, compute * 1e6, self.overruns)
+                    ServerTiming(
+                        self.tick_no,
+                        lateness * 1e6,
+                        compute * 1e6,
+                        self.overruns,
+                        self.writer.dropped,
+                    )
                 )
                 self.writer.put(msgs, time.time_ns())
                 if self.tick_no % status_every == 0:

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import __version__
 from .actuator import ServoActuators
-from .config import Config
+from .config import Config, to_toml
 from .mcaplog import McapLog
 from .messages import ServerState
 from .profiles import Profile
@@ -43,9 +43,7 @@ class SimulationSummary:
         return self.duration_s / self.wall_s if self.wall_s > 0 else float("inf")
 
 
-def simulate(
-    cfg: Config, profile: Profile, out: str | Path, duration: float | None = None
-) -> SimulationSummary:
+def simulate(cfg: Config, profile: Profile, out: str | Path, duration: float | None = None) -> SimulationSummary:
     """Run ``profile`` through the step with simulated actuators; write the log to ``out``."""
     dt = cfg.loop.dt
     core = MotionCore(cfg)
@@ -60,7 +58,7 @@ def simulate(
     lo, hi = np.inf, -np.inf
     clamp_ticks = faults = fk_failures = ticks = 0
     start = time.perf_counter()
-    with McapLog(out, config_text=cfg.text, metadata=meta) as log:
+    with McapLog(out, config_text=to_toml(cfg), metadata=meta) as log:
         log.write(ServerState("ENGAGED", "simulate: starts engaged at neutral"), 0)
         for k, sample in enumerate(profile.at_ticks(dt, duration)):
             t_ns = round(k * dt * 1e9)

@@ -215,9 +215,7 @@ class LegSmoother:
         stop = np.array(
             [
                 math.copysign(
-                    stopping_distance(
-                        abs(vi), ai * math.copysign(1.0, vi), self._a_max, self._j_max
-                    ),
+                    stopping_distance(abs(vi), ai * math.copysign(1.0, vi), self._a_max, self._j_max),
                     vi,
                 )
                 for vi, ai in zip(v, a, strict=True)

@@ -26,9 +26,7 @@ class State(StrEnum):
 COMMANDS = ("engage", "park", "estop", "reset")
 
 
-def check_command(
-    cmd: str, state: State, drives_healthy: bool, why_unhealthy: str
-) -> tuple[bool, str]:
+def check_command(cmd: str, state: State, drives_healthy: bool, why_unhealthy: str) -> tuple[bool, str]:
     """Whether ``cmd`` is allowed in ``state``: (ok, reason). The caller carries it out."""
     if cmd not in COMMANDS:
         return False, f"unknown command {cmd!r} (one of {', '.join(COMMANDS)})"

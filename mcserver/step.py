@@ -75,9 +75,7 @@ class MotionCore:
         self.washout = Washout(cfg.washout, dt)
         self.pilot_vestibular = Vestibular(cfg.vestibular, dt)
         self.operator_vestibular = Vestibular(cfg.vestibular, dt)
-        self.smoother = LegSmoother(
-            cfg.smoother, dt, cfg.platform.command_min, cfg.platform.command_max
-        )
+        self.smoother = LegSmoother(cfg.smoother, dt, cfg.platform.command_min, cfg.platform.command_max)
         self.yd = np.array(cfg.platform.operator_offset)
         self.reset()
 
@@ -160,6 +158,9 @@ class MotionCore:
                 age_ms=age_ms,
                 valid=not reason,
                 reject_reason=reason,
+                fresh=sample is not None,
+                omega_given=shown.omega is not None,
+                euler_given=shown.euler is not None,
             ),
             pilot=PilotCue(a_p, f, omega, oto_p, can_p),
             operator=OperatorCue(

@@ -85,9 +85,7 @@ class Washout:
         self._pos_Ad = np.stack([ad for ad, _, _ in loops])  # (3, 2, 2)
         self._pos_Bd = np.stack([bd for _, bd, _ in loops])  # (3, 2)
         self._pos_acc_row = np.stack([row for _, _, row in loops])  # S̈ = row·[S, Ṡ] + u/m
-        self._pos_inv_m = np.array(
-            [w * w / k for w, k in zip(cfg.position_omega, cfg.position_k, strict=True)]
-        )
+        self._pos_inv_m = np.array([w * w / k for w, k in zip(cfg.position_omega, cfg.position_k, strict=True)])
         self._kat = np.array(cfg.kat)
         self._kar = np.array(cfg.kar)
         self._kt_roll, self._kt_pitch = cfg.tilt_gain

@@ -46,9 +46,7 @@ def open_session(listen: str = "", connect: str = "") -> zenoh.Session:
         return zenoh.open(zenoh_config(listen, connect))
     except Exception as e:  # zenoh raises ZError for busy ports and bad locators
         where = listen or connect or "no endpoint"
-        raise ZenohError(
-            f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}"
-        ) from e
+        raise ZenohError(f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}") from e
 
 
 @dataclass
@@ -67,17 +65,13 @@ class ZenohIO:
         self.session = session
         self.prefix = f"motion/{platform}"
         self.reply_timeout = reply_timeout
-        self.sub = session.declare_subscriber(
-            f"{self.prefix}/aircraft", zenoh.handlers.RingChannel(1)
-        )
+        self.sub = session.declare_subscriber(f"{self.prefix}/aircraft", zenoh.handlers.RingChannel(1))
         self.commands: deque[Command] = deque(maxlen=64)
         self.queryable = session.declare_queryable(f"{self.prefix}/command", self._on_query)
         self.status_pub = session.declare_publisher(f"{self.prefix}/status")
         self._status_q: queue.Queue[bytes | None] = queue.Queue(maxsize=4)
         self.status_dropped = 0
-        self._status_thread = threading.Thread(
-            target=self._publish_status, name="status", daemon=True
-        )
+        self._status_thread = threading.Thread(target=self._publish_status, name="status", daemon=True)
         self._status_thread.start()
 
     # --- input -----------------------------------------------------------------------------

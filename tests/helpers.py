@@ -22,9 +22,7 @@ class Trace:
         return np.array([getattr(getattr(r, part), name) for r in self.records])
 
 
-def run_core(
-    cfg: Config, profile: Profile, duration: float | None = None, legs: bool = True
-) -> Trace:
+def run_core(cfg: Config, profile: Profile, duration: float | None = None, legs: bool = True) -> Trace:
     core = MotionCore(cfg)
     act = ServoActuators(cfg.actuator, cfg.loop.dt, core.neutral_lengths)
     out = []

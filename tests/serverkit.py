@@ -32,18 +32,14 @@ class ServerProcess:
 
     def command(self, cmd: str, timeout: float = 5.0) -> dict[str, Any]:
         """Send a facility command; the reply as a dict."""
-        replies = self.session.get(
-            f"motion/{self.platform}/command", payload=json.dumps({"cmd": cmd}), timeout=timeout
-        )
+        replies = self.session.get(f"motion/{self.platform}/command", payload=json.dumps({"cmd": cmd}), timeout=timeout)
         for r in replies:
             if r.ok is not None:
                 return dict(json.loads(r.ok.payload.to_bytes()))
         raise AssertionError(f"no reply to {cmd!r}")
 
     def raw_command(self, payload: bytes, timeout: float = 5.0) -> dict[str, Any]:
-        for r in self.session.get(
-            f"motion/{self.platform}/command", payload=payload, timeout=timeout
-        ):
+        for r in self.session.get(f"motion/{self.platform}/command", payload=payload, timeout=timeout):
             if r.ok is not None:
                 return dict(json.loads(r.ok.payload.to_bytes()))
         raise AssertionError("no reply")
@@ -112,9 +108,7 @@ class ServerProcess:
         self.session.close()
 
 
-def start_server(
-    log_dir: Path, *extra: str, platform: str = "t", env: dict[str, str] | None = None
-) -> ServerProcess:
+def start_server(log_dir: Path, *extra: str, platform: str = "t", env: dict[str, str] | None = None) -> ServerProcess:
     """`mcserver run --sim-rig` on a free loopback port, with a client session."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -132,15 +126,11 @@ def start_server(
     time.sleep(0.3)
     session = open_session("", endpoint)
     sp = ServerProcess(proc, endpoint, log_dir, platform, session)
-    sp.status_sub = session.declare_subscriber(
-        f"motion/{platform}/status", zenoh.handlers.RingChannel(1)
-    )
+    sp.status_sub = session.declare_subscriber(f"motion/{platform}/status", zenoh.handlers.RingChannel(1))
     return sp
 
 
-def sample(
-    seq: int, accel: list[float], alpha: list[float] | None = None, t: float | None = None
-) -> bytes:
+def sample(seq: int, accel: list[float], alpha: list[float] | None = None, t: float | None = None) -> bytes:
     """An input-contract payload."""
     return json.dumps(
         {

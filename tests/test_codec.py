@@ -23,9 +23,7 @@ from hw_bridge.codec import (
     um_to_metres,
 )
 
-DBC = cantools.database.load_file(
-    str(Path(__file__).resolve().parent.parent / "config" / "actuators.dbc")
-)
+DBC = cantools.database.load_file(str(Path(__file__).resolve().parent.parent / "config" / "actuators.dbc"))
 node = st.integers(1, 6)
 u8, u16 = st.integers(0, 255), st.integers(0, 0xFFFF)
 i32 = st.integers(-(2**31), 2**31 - 1)

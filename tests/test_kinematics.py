@@ -31,9 +31,7 @@ def test_jacobian_matches_finite_differences() -> None:
     for pose in _poses(20, 2):
         _, J = KIN.lengths_and_jacobian(pose)
         h = 1e-6
-        num = np.array(
-            [(KIN.inverse(pose + h * e) - KIN.inverse(pose - h * e)) / (2 * h) for e in np.eye(6)]
-        ).T
+        num = np.array([(KIN.inverse(pose + h * e) - KIN.inverse(pose - h * e)) / (2 * h) for e in np.eye(6)]).T
         assert np.allclose(J, num, atol=1e-8)
 
 

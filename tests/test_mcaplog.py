@@ -8,7 +8,7 @@ def test_write_and_read_back(tmp_path) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "run.mcap"
     with McapLog(path, config_text="[loop]\nrate_hz = 60.0\n", metadata={"k": "v"}) as log:
         for i in range(100):
-            log.write(ServerTiming(i, 1.0, 2.0, 0), i * 1000)
+            log.write(ServerTiming(i, 1.0, 2.0, 0, 0), i * 1000)
         log.write(ServerState("ENGAGED", "test"), 5)
     run = read_run(path)
     assert run.finished
@@ -22,7 +22,7 @@ def test_an_unfinished_log_is_still_readable(tmp_path) -> None:  # type: ignore[
     path = tmp_path / "crash.mcap"
     log = McapLog(path, chunk_size=4096)
     for i in range(5000):
-        log.write(ServerTiming(i, float(i), 2.0, 0), i * 1000)
+        log.write(ServerTiming(i, float(i), 2.0, 0, 0), i * 1000)
     log._fh.flush()  # the process dies here: no finish(), no summary
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"

@@ -57,7 +57,7 @@ def test_design_topics_are_all_there() -> None:
 def test_non_finite_numbers_become_null() -> None:
     from mcserver.messages import ServerTiming
 
-    msg = ServerTiming(1, math.nan, math.inf, 0)
+    msg = ServerTiming(1, math.nan, math.inf, 0, 0)
     data = json.loads(msg.encode())
     assert data["lateness_us"] is None and data["compute_us"] is None
     assert math.isnan(ServerTiming.decode(msg.encode()).lateness_us)

@@ -104,9 +104,7 @@ FAULTS = [
 
 
 @pytest.mark.parametrize(("spec", "needle"), FAULTS, ids=[f[0] for f in FAULTS])
-def test_each_injected_fault_is_detected_within_two_ticks_and_named(
-    bench: Bench, spec: str, needle: str
-) -> None:
+def test_each_injected_fault_is_detected_within_two_ticks_and_named(bench: Bench, spec: str, needle: str) -> None:
     _up(bench)
     # Move the legs so that a stuck or lagging drive shows a following error quickly.
     for _ in range(3):
@@ -136,10 +134,7 @@ def test_heartbeat_loss_is_detected_and_named(bench: Bench) -> None:
     assert found is not None
     # detected within one heartbeat timeout + two ticks of the last heartbeat
     assert time.monotonic() - t0 < (
-        bench.cfg.can.heartbeat_timeout_ms / 1000
-        + bench.cfg.rig.heartbeat_ms / 1000
-        + 3 * bench.cfg.loop.dt
-        + 0.1
+        bench.cfg.can.heartbeat_timeout_ms / 1000 + bench.cfg.rig.heartbeat_ms / 1000 + 3 * bench.cfg.loop.dt + 0.1
     )
 
 
@@ -179,9 +174,7 @@ def test_a_missing_bus_is_a_one_line_explanation(cfg: Config) -> None:
     # Here (no AF_CAN in the kernel) python-can raises OSError errno 97; inside UML, where
     # SocketCAN exists but there is no can0, ENODEV. Either way: one line and the fix.
     try:
-        open_bus(
-            with_overrides(cfg, can={"interface": "socketcan", "channel": "can0"}).can
-        ).shutdown()
+        open_bus(with_overrides(cfg, can={"interface": "socketcan", "channel": "can0"}).can).shutdown()
     except LinkError as e:
         msg = str(e)
     else:
@@ -194,9 +187,7 @@ def test_a_missing_bus_is_a_one_line_explanation(cfg: Config) -> None:
 
 
 def test_bring_up_names_the_drive_that_does_not_come_up(cfg: Config) -> None:
-    c = with_overrides(
-        cfg, can={"interface": "virtual", "channel": "bringup-fail", "bring_up_timeout_s": 0.3}
-    )
+    c = with_overrides(cfg, can={"interface": "virtual", "channel": "bringup-fail", "bring_up_timeout_s": 0.3})
     a, b = open_bus(c.can), open_bus(c.can)
     rig = SimRig(b, c, [parse_fault("silent:5")], [START] * 6)
     link = CanLink(a, c.can, c.loop.dt)

@@ -43,9 +43,7 @@ def test_publisher_to_server_to_rig_to_log(tmp_path: Path) -> None:
     sp = start_server(tmp_path, "--engage", "--duration", "22")
     try:
         sp.wait_state("ENGAGED", timeout=20)
-        pub = sp.publisher(
-            "--profile", "thesis-combined", "--rate", "100", "--duration", "12", "--delay", "0.2"
-        )
+        pub = sp.publisher("--profile", "thesis-combined", "--rate", "100", "--duration", "12", "--delay", "0.2")
         sp.proc.wait(timeout=60)  # --duration ends it
         pub.wait(timeout=30)
         out, _ = sp.proc.communicate()
@@ -56,9 +54,7 @@ def test_publisher_to_server_to_rig_to_log(tmp_path: Path) -> None:
     assert run.finished
     for cls in ALL_MESSAGES:
         assert run.topics.get(cls.TOPIC), f"no {cls.TOPIC}"
-    assert _in_order(
-        _states(run), ["STARTING", "PARKED", "ENGAGING", "ENGAGED", "PARKING", "PARKED"]
-    ), _states(run)
+    assert _in_order(_states(run), ["STARTING", "PARKED", "ENGAGING", "ENGAGED", "PARKING", "PARKED"]), _states(run)
     cmds = run.topics["/platform/command"]
     L = np.array([m["lengths"] for m in cmds], dtype=float)
     assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)
@@ -136,9 +132,7 @@ def test_sigterm_mid_manoeuvre_parks_and_finishes_the_log(server: ServerProcess)
     server.wait_state("PARKED", timeout=15)
     server.command("engage")
     server.wait_state("ENGAGED", timeout=20)
-    pub = server.publisher(
-        "--profile", "thesis-surge", "--rate", "100", "--duration", "20", "--delay", "0.1"
-    )
+    pub = server.publisher("--profile", "thesis-surge", "--rate", "100", "--duration", "20", "--delay", "0.1")
     time.sleep(3.0)  # mid-surge
     t0 = time.monotonic()
     rc = server.stop(signal.SIGTERM, timeout=60)
@@ -189,10 +183,7 @@ def test_stale_input_fades_out_and_back_in(server: ServerProcess) -> None:
     assert np.max(np.abs(during)) < 1e-6  # faded to neutral while stale
     assert after.max() > 0.02  # and back
     # smoothly: no step in the operator's pitch bigger than the tilt-rate limit allows
-    assert (
-        np.max(np.abs(np.diff(pitch)))
-        < np.radians(CFG.washout.tilt_rate_limit_deg_s) / 60 * 1.5 + 1e-3
-    )
+    assert np.max(np.abs(np.diff(pitch))) < np.radians(CFG.washout.tilt_rate_limit_deg_s) / 60 * 1.5 + 1e-3
     cmds = [m for m in run.topics["/platform/command"] if "bring-up" not in m["status"]]
     L = np.array([m["lengths"] for m in cmds], dtype=float)
     assert np.max(np.abs(np.diff(L, axis=0))) * 60 <= CFG.smoother.max_velocity * 1.01
@@ -212,9 +203,7 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
         b'{"seq": 52, "t": 0.5, "accel": [1, 0], "alpha": [0, 0, 0]}',
         b'{"seq": "x", "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0]}',
         sample(10, [5.0, 0.0, 0.0]),  # seq went backwards
-        b'{"seq": 53, "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0], "pad": "'
-        + b"x" * 10000
-        + b'"}',
+        b'{"seq": 53, "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0], "pad": "' + b"x" * 10000 + b'"}',
     ]
     for b in bad:
         for _ in range(3):
@@ -275,9 +264,7 @@ def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: P
     sp = start_server(tmp_path, "--engage", "--sim-fault", "stuck:2@9")
     try:
         sp.wait_state("ENGAGED", timeout=20)
-        pub = sp.publisher(
-            "--profile", "thesis-surge", "--rate", "100", "--duration", "15", "--delay", "0.1"
-        )
+        pub = sp.publisher("--profile", "thesis-surge", "--rate", "100", "--duration", "15", "--delay", "0.1")
         st = sp.wait_state("FAULT", timeout=20)
         pub.kill()
         pub.wait()
@@ -287,8 +274,6 @@ def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: P
     finally:
         sp.close()
     faults = [m for m in run.topics["/server/state"] if m["state"] == "FAULT"]
-    assert faults and (
-        "quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"]
-    )
+    assert faults and ("quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"])
     L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
     assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)

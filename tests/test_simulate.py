@@ -49,9 +49,7 @@ def test_commands_stay_in_the_stroke_and_clamping_is_smooth_and_flagged(runs, na
     T = np.array(run.series("/platform/command", "lengths_target"))
     IK = np.array(run.series("/platform/command", "lengths_ik"))
     clamped = np.array(run.series("/platform/command", "clamped"))
-    assert np.all(L >= cfg.platform.command_min - 1e-9) and np.all(
-        L <= cfg.platform.command_max + 1e-9
-    )
+    assert np.all(L >= cfg.platform.command_min - 1e-9) and np.all(L <= cfg.platform.command_max + 1e-9)
     # Wherever the target differs from the IK lengths, the leg is flagged.
     bent = np.abs(T - IK) > 1e-12
     assert np.all(clamped[bent])
@@ -74,9 +72,7 @@ def test_measured_lengths_follow_the_commands(runs) -> None:  # type: ignore[no-
 
 def test_csv_input_and_duration(tmp_path) -> None:  # type: ignore[no-untyped-def]
     csv = tmp_path / "in.csv"
-    csv.write_text(
-        "t,accel_x,accel_y,accel_z,alpha_x,alpha_y,alpha_z\n0,0,0,0,0,0,0\n1,1.5,0,0,0,0,0\n"
-    )
+    csv.write_text("t,accel_x,accel_y,accel_z,alpha_x,alpha_y,alpha_z\n0,0,0,0,0,0,0\n1,1.5,0,0,0,0,0\n")
     out = tmp_path / "csv.mcap"
     assert main(["simulate", "--input", str(csv), "--out", str(out), "--duration", "3"]) == 0
     run = read_run(out)

@@ -17,9 +17,7 @@ CFG = SmootherConfig()
 TOL = 1e-9
 
 
-def check_limits(
-    pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, cfg: SmootherConfig = CFG
-) -> None:
+def check_limits(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, cfg: SmootherConfig = CFG) -> None:
     """Velocity, acceleration and jerk within limits, from the outputs and by differences."""
     assert np.all(np.abs(vel) <= cfg.max_velocity * (1 + TOL))
     assert np.all(np.abs(acc) <= cfg.max_acceleration * (1 + TOL))

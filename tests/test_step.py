@@ -37,9 +37,7 @@ def _stream(segments: list) -> list[AircraftSample | None]:
 
 @settings(max_examples=60)
 @given(st.lists(segment, min_size=1, max_size=6))
-def test_commands_stay_in_the_stroke_and_the_limits_whatever_the_input(
-    cfg: Config, segments: list
-) -> None:
+def test_commands_stay_in_the_stroke_and_the_limits_whatever_the_input(cfg: Config, segments: list) -> None:
     core = MotionCore(cfg)
     legs = ServoActuators(cfg.actuator, cfg.loop.dt, core.neutral_lengths)
     P, V, A = [core.neutral_lengths], [np.zeros(6)], [np.zeros(6)]
@@ -53,9 +51,7 @@ def test_commands_stay_in_the_stroke_and_the_limits_whatever_the_input(
                 continue  # ...but a rejected sample is logged as it arrived
             for v in m.to_dict().values():
                 if isinstance(v, list):
-                    assert all(
-                        x is not None and math.isfinite(x) for x in v if not isinstance(x, bool)
-                    )
+                    assert all(x is not None and math.isfinite(x) for x in v if not isinstance(x, bool))
                 elif isinstance(v, float):
                     assert math.isfinite(v)
         P.append(cmd.lengths)
@@ -127,9 +123,6 @@ def test_fade_gain_scales_the_cue_towards_neutral(cfg: Config) -> None:
     s = AircraftSample(1, 0.0, np.array([2.0, 0, 0]), np.zeros(3))
     full = [core.step(AircraftSample(i, i / 60, s.accel, s.alpha), None) for i in range(1, 120)]
     core2 = MotionCore(cfg)
-    zero = [
-        core2.step(AircraftSample(i, i / 60, s.accel, s.alpha), None, gain=0.0)
-        for i in range(1, 120)
-    ]
+    zero = [core2.step(AircraftSample(i, i / 60, s.accel, s.alpha), None, gain=0.0) for i in range(1, 120)]
     assert np.ptp(np.array([r.command.pose for r in full])[:, 0]) > 0.1
     assert np.allclose([r.command.pose for r in zero], 0.0, atol=1e-12)

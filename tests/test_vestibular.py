@@ -14,9 +14,7 @@ def test_otolith_step_matches_the_transfer_function() -> None:
     t = np.arange(1200) * DT
     # G0 (s + a0)/(s + b0), unit step: G0·[a0/b0 + (1 − a0/b0)·e^(−b0 t)]
     r = c.otolith_a / c.otolith_b
-    assert np.allclose(
-        out[:, 0], c.otolith_gain * (r + (1 - r) * np.exp(-c.otolith_b * t)), atol=1e-12
-    )
+    assert np.allclose(out[:, 0], c.otolith_gain * (r + (1 - r) * np.exp(-c.otolith_b * t)), atol=1e-12)
     assert np.all(out[:, 1:] == 0.0)
 
 

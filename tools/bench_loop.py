@@ -71,9 +71,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         config = Path(tmp) / "bench.toml"
         text = (ROOT / "config" / "link-miles.toml").read_text()
-        config.write_text(
-            text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} ")
-        )
+        config.write_text(text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} "))
         server = subprocess.Popen(
             [py, "-m", "mcserver", "run", "--config", str(config), "--sim-rig", "--engage",
              "--zenoh-listen", ep, "--log-dir", tmp, "--duration", f"{args.duration + 8:g}"],
@@ -112,9 +110,7 @@ def main() -> int:
         "bare_loop_lateness_us": pct(bare_late),
         "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
         "server_realtime_priority": args.realtime,
-        "lateness_p99_ratio_server_to_bare": float(
-            np.percentile(lateness, 99) / np.percentile(bare_late, 99)
-        ),
+        "lateness_p99_ratio_server_to_bare": float(np.percentile(lateness, 99) / np.percentile(bare_late, 99)),
         "server_exit": server.returncode,
         "server_last_lines": out.strip().splitlines()[-3:],
     }

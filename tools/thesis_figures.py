@@ -116,11 +116,7 @@ def _metrics(s: Series) -> dict[str, float]:
     pose_err = s("/platform/feedback", "pose_error")
 
     def corr(a: np.ndarray, b: np.ndarray) -> float:
-        return (
-            float(np.corrcoef(a, b)[0, 1])
-            if np.std(a) > 1e-12 and np.std(b) > 1e-12
-            else float("nan")
-        )
+        return float(np.corrcoef(a, b)[0, 1]) if np.std(a) > 1e-12 and np.std(b) > 1e-12 else float("nan")
 
     return {
         "operator_max_abs_translation_m": float(np.max(np.abs(po[:, :3]))),
@@ -140,9 +136,7 @@ def _metrics(s: Series) -> dict[str, float]:
         "leg_error_max_m": float(np.max(np.abs(fb_err))),
         "pose_error_max_translation_m": float(np.max(np.abs(pose_err[:, :3]))),
         "pose_error_max_rotation_rad": float(np.max(np.abs(pose_err[:, 3:]))),
-        "pairs_max_difference_m": float(
-            max(np.max(np.abs(L[:, i] - L[:, 5 - i])) for i in range(3))
-        ),
+        "pairs_max_difference_m": float(max(np.max(np.abs(L[:, i] - L[:, 5 - i])) for i in range(3))),
     }
 
 
@@ -354,9 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         s = S[case]
         _plot(out / f"{fig}.png", f"Figure {fig}: {title}", s.t, curves(s), ylabel, ylim)
     metrics = {name: _metrics(s) for name, s in S.items()}
-    clean = {
-        n: {k: (None if v != v else round(v, 6)) for k, v in m.items()} for n, m in metrics.items()
-    }
+    clean = {n: {k: (None if v != v else round(v, 6)) for k, v in m.items()} for n, m in metrics.items()}
     (out / "figures.json").write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
     for name, m in metrics.items():
         print(name)

@@ -59,9 +59,7 @@ def build_shim(workdir: Path) -> Path:
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         raise RuntimeError("no C compiler (cc/gcc) to build tools/uml/noxstate.c")
-    subprocess.run(
-        [cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(SHIM_SRC), "-ldl"], check=True
-    )
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(SHIM_SRC), "-ldl"], check=True)
     return out
 
 
@@ -113,16 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         ]  # fmt: skip
         env = dict(os.environ, LD_PRELOAD=str(shim), TMPDIR="/dev/shm")
         try:
-            boot = subprocess.run(
-                cmd, stdin=subprocess.DEVNULL, capture_output=True, env=env, timeout=1800
-            )
+            boot = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, env=env, timeout=1800)
         except subprocess.TimeoutExpired:
             return _fail("the UML guest did not finish within 30 minutes")
-        log = (
-            (work / "guest.log").read_text(errors="replace")
-            if (work / "guest.log").exists()
-            else ""
-        )
+        log = (work / "guest.log").read_text(errors="replace") if (work / "guest.log").exists() else ""
         print(log, end="")
         rc_file = work / "rc"
         if not rc_file.exists():

@@ -1,0 +1,125 @@
+"""Replay: a recorded run's aircraft samples, at the ticks they were used, through the same
+step with the simulated legs in lockstep — with the recorded config (bit-identical commands
+for a ``simulate`` recording) or another one (a new run to compare).
+
+The ticks are those of the recording's ``/platform/command``; a tick whose ``/aircraft/input``
+was ``fresh`` gets that sample (with ``omega``/``euler`` only where the publisher sent them),
+any other tick none, exactly as the live step saw it. Like ``simulate`` it starts engaged at
+neutral. Unfinished recordings (a crashed run) are read as far as they go.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .actuator import ServoActuators
+from .config import Config, default_config, parse_config, to_toml
+from .errors import LogError
+from .guard import AircraftSample
+from .mcaplog import McapLog, Run, read_run
+from .messages import ServerState
+from .step import MotionCore
+
+
+@dataclass(frozen=True)
+class ReplaySummary:
+    """What a replay did."""
+
+    source: Path
+    out: Path
+    ticks: int
+    samples: int
+    recorded_finished: bool
+    recorded_duration_s: float
+    config_from: str
+    wall_s: float
+
+
+def _sample(m: dict[str, Any]) -> AircraftSample | None:
+    if not m.get("fresh", True) or m["seq"] is None or m["seq"] < 0:
+        return None
+
+    def vec(key: str) -> np.ndarray:
+        return np.array([math.nan if x is None else x for x in m[key]], dtype=float)
+
+    return AircraftSample(
+        int(m["seq"]),
+        math.nan if m["t"] is None else float(m["t"]),
+        vec("accel"),
+        vec("alpha"),
+        vec("omega") if m.get("omega_given") else None,
+        vec("euler") if m.get("euler_given") else None,
+    )
+
+
+def recorded_config(run: Run) -> tuple[Config, str]:
+    """The config embedded in the recording (or the built-in default if there is none)."""
+    if run.config_text:
+        return parse_config(run.config_text, source=f"{run.path} (embedded)"), "the recording"
+    return default_config(), "the built-in default (the recording embeds none)"
+
+
+def tick_inputs(run: Run) -> list[tuple[int, AircraftSample | None]]:
+    """(log_time, sample or None) for every recorded tick, in order."""
+    ticks = run.log_times.get("/platform/command", [])
+    if not ticks:
+        raise LogError(f"{run.path}: no /platform/command messages: nothing to replay")
+    inputs = dict(
+        zip(
+            run.log_times.get("/aircraft/input", []),
+            run.topics.get("/aircraft/input", []),
+            strict=True,
+        )
+    )
+    return [(t, _sample(inputs[t]) if t in inputs else None) for t in ticks]
+
+
+def replay(source: str | Path, out: str | Path, cfg: Config | None = None) -> ReplaySummary:
+    """Replay ``source`` into ``out``; ``cfg`` None uses the recording's own config."""
+    start = time.perf_counter()
+    run = read_run(source)
+    if cfg is None:
+        cfg, cfg_from = recorded_config(run)
+    else:
+        cfg_from = cfg.source or "the given config"
+    steps = tick_inputs(run)
+    dt = cfg.loop.dt
+    core = MotionCore(cfg)
+    legs = ServoActuators(cfg.actuator, dt, core.neutral_lengths)
+    meta = {
+        "command": "replay",
+        "source": str(source),
+        "source_finished": str(run.finished),
+        "rate_hz": repr(cfg.loop.rate_hz),
+        "config_source": cfg_from,
+        "mcserver_version": __version__,
+    }
+    samples = 0
+    with McapLog(out, config_text=to_toml(cfg), metadata=meta) as log:
+        log.write(ServerState("ENGAGED", f"replay of {source}: starts engaged at neutral"), 0)
+        for k, (_, sample) in enumerate(steps):
+            t_ns = round(k * dt * 1e9)
+            record = core.step(sample, legs.lengths)
+            legs.step(record.lengths)
+            samples += sample is not None
+            for msg in record.messages():
+                log.write(msg, t_ns)
+        log.write(ServerState("PARKED", "replay: end of recording"), round((len(steps) - 1) * dt * 1e9))
+    span = (steps[-1][0] - steps[0][0]) / 1e9 if len(steps) > 1 else 0.0
+    return ReplaySummary(
+        Path(source),
+        Path(out),
+        len(steps),
+        samples,
+        run.finished,
+        span,
+        cfg_from,
+        time.perf_counter() - start,
+    )

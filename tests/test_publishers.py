@@ -1,0 +1,81 @@
+"""The flight-model publishers feeding a running server (issue #5)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcserver.config import default_config
+from mcserver.jsbsim_source import jsbsim_samples
+from mcserver.mcaplog import read_run
+from mcserver.profiles import load_csv
+from mcserver.report import report
+from mcserver.specific_force import specific_force
+
+from .serverkit import start_server
+
+CFG = default_config()
+
+
+def test_jsbsim_737_samples_follow_the_contract() -> None:
+    samples = list(jsbsim_samples(rate_hz=20.0, duration=30.0))
+    assert len(samples) == 601
+    late = [s for s in samples if s.t > 15.0]  # in the steady 30° turn
+    euler = np.array([s.euler for s in late])
+    assert np.allclose(euler[:, 0], np.radians(30), atol=0.01)
+    f = np.array([specific_force(s.accel, s.euler) for s in late])
+    assert np.max(np.abs(f[:, 1])) < 0.1  # coordinated: no lateral specific force
+    assert np.mean(f[:, 2]) == pytest.approx(-9.80665 / np.cos(np.radians(30)), rel=0.01)  # load factor
+    assert all(s.omega is not None and s.euler is not None for s in samples)
+
+
+def test_profile_publisher_records_what_it_sends(tmp_path: Path) -> None:
+    sp = start_server(tmp_path / "log")
+    csv = tmp_path / "sent.csv"
+    try:
+        sp.wait_state("PARKED", timeout=15)
+        pub = subprocess.run(
+            [sys.executable, "-m", "mcserver.publisher", "--profile", "thesis-surge", "--connect", sp.endpoint,
+             "--platform", sp.platform, "--rate", "50", "--duration", "3", "--record", str(csv), "--delay", "0.3"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert pub.returncode == 0 and "recorded to" in pub.stdout
+        assert sp.stop() == 0
+        run = read_run(sp.log_path())
+    finally:
+        sp.close()
+    prof = load_csv(csv)
+    assert prof.t.size == 151 and prof.omega is None  # the thesis profile carries no rates
+    got = [m for m in run.topics["/aircraft/input"] if m["valid"]]
+    assert len(got) > 100  # the server received them (newest per tick)
+    assert max(m["accel"][0] for m in got) == pytest.approx(prof.accel[:, 0].max(), abs=1e-9)
+
+
+def test_a_jsbsim_737_flight_through_the_server(tmp_path: Path) -> None:
+    sp = start_server(tmp_path / "log", "--engage", "--duration", "36")
+    try:
+        sp.wait_state("ENGAGED", timeout=20)
+        pub = subprocess.Popen(
+            [sys.executable, "-m", "mcserver.publisher", "--jsbsim", "--connect", sp.endpoint,
+             "--platform", sp.platform, "--rate", "60", "--duration", "25", "--delay", "0.2"],
+            stdout=subprocess.DEVNULL,
+        )  # fmt: skip
+        sp.proc.wait(timeout=90)
+        pub.wait(timeout=30)
+        out, _ = sp.proc.communicate()
+        assert sp.proc.returncode == 0, out
+        run = read_run(sp.log_path())
+    finally:
+        sp.close()
+    cmds = [m for m in run.topics["/platform/command"] if "bring-up" not in m["status"]]
+    L = np.array([m["lengths"] for m in cmds], dtype=float)
+    assert np.all(L >= CFG.platform.command_min - 1e-9) and np.all(L <= CFG.platform.command_max + 1e-9)
+    inputs = [m for m in run.topics["/aircraft/input"] if m["valid"]]
+    assert len(inputs) > 600 and max(abs(m["euler"][0]) for m in inputs) > 0.5  # the 30° bank arrived
+    res = report([sp.log_path()], tmp_path / "rep", progress=False)
+    assert res["runs"][0]["cueing_ticks"] > 1000
+    assert (tmp_path / "rep" / "report.md").exists()
