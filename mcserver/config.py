@@ -147,6 +147,9 @@ class WashoutConfig:
     tilt_rate_limit_deg_s: float = field(
         default=3.0, metadata=_rng(0.0, 90.0, doc="tilt rate limit, deg/s; 0 = none (thesis)")
     )
+    tilt_accel_limit_deg_s2: float = field(
+        default=6.0, metadata=_rng(0.0, 1000.0, doc="tilt acceleration limit, deg/s²; 0 = none")
+    )
     rot_hp_omega: tuple[float, ...] = field(
         default=(0.4, 0.4, 0.4), metadata=_rng(0.001, 100.0, (3,), "rotational HP ω, rad/s")
     )

@@ -70,7 +70,9 @@ def vestibular_metrics(pilot: Arr, operator: Arr, rate_hz: float) -> dict[str, f
         max_lag = min(int(rate_hz * 2), a.size - 1)
         lags = np.arange(-max_lag, max_lag + 1)
         cc = [float(np.dot(a[max(0, -k) : a.size - max(0, k)], b[max(0, k) : b.size - max(0, -k)])) for k in lags]
-        out["lag_ms"] = float(lags[int(np.argmax(cc))] / rate_hz * 1000.0)
+        best = int(lags[int(np.argmax(cc))])
+        # A peak at the edge of the ±2 s window is no peak: say so rather than quote the edge.
+        out["lag_ms"] = float(best / rate_hz * 1000.0) if abs(best) < max_lag else math.nan
     else:
         out["correlation"] = math.nan
         out["lag_ms"] = math.nan

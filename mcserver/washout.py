@@ -13,7 +13,11 @@ force (a positive pitch gives +g·sinθ in f_x, a positive roll −g·sinφ in f
 
     θ_t = +KT·f_lx/g,   φ_t = −KT·f_ly/g,   no tilt from heave
 
-with a tilt-rate limit (beyond the thesis; 0 disables it) that keeps the tilt's rotation below
+with a tilt-rate limit and a tilt-acceleration limit (beyond the thesis; 0 disables each): the
+rate limit bounds the rotation the canals feel, and the acceleration limit keeps the rate
+itself from switching in one tick (a bare rate limiter reverses its rate at once, which the
+canals feel as a step of 2 × limit). The tilt approaches its target without overshoot at
+``min(rate limit, sqrt(2·accel limit·|error|))``. The limits keep the tilt's rotation below
 the canals' threshold. Per rotational axis (roll, pitch, yaw):
 
     α_h = KAR·HP₂(α),   ω_s = ∫α_h dt,   β̇ = R(β)·ω_s  (eq. 3.2-4/5),   β = ∫β̇ dt
@@ -89,8 +93,10 @@ class Washout:
         self._kat = np.array(cfg.kat)
         self._kar = np.array(cfg.kar)
         self._kt_roll, self._kt_pitch = cfg.tilt_gain
-        limit = math.radians(cfg.tilt_rate_limit_deg_s) * dt
-        self._tilt_step_max = limit if limit > 0.0 else math.inf
+        rate = math.radians(cfg.tilt_rate_limit_deg_s)
+        self._tilt_rate_max = rate if rate > 0.0 else math.inf  # rad/s
+        accel = math.radians(cfg.tilt_accel_limit_deg_s2)
+        self._tilt_accel_max = accel if accel > 0.0 else math.inf  # rad/s²
         self._subtract_gravity = cfg.subtract_platform_gravity
         self.reset()
 
@@ -100,8 +106,26 @@ class Washout:
         self._hp_alpha.reset()
         self._pos = np.zeros((3, 2))  # [S, Ṡ] per axis
         self._tilt = np.zeros(2)  # [φ_t, θ_t]
+        self._tilt_rate = np.zeros(2)  # rad/s
         self._omega_s = np.zeros(3)  # rotational rate command, body, rad/s
         self._beta = np.zeros(3)  # attitude from the rotational channel, rad
+
+    def _limit_tilt(self, target: Arr) -> tuple[Arr, Arr]:
+        """Move the tilt towards ``target`` within the rate and acceleration limits."""
+        dt = self.dt
+        err = target - self._tilt
+        speed = np.minimum(np.abs(err) / dt, self._tilt_rate_max)
+        if math.isfinite(self._tilt_accel_max):
+            speed = np.minimum(speed, np.sqrt(2.0 * self._tilt_accel_max * np.abs(err)))
+            wanted = np.sign(err) * speed
+            dv = self._tilt_accel_max * dt
+            rate = np.clip(wanted, self._tilt_rate - dv, self._tilt_rate + dv)
+        else:
+            rate = np.sign(err) * speed
+        tilt = self._tilt + rate * dt
+        self._tilt = tilt
+        self._tilt_rate = rate
+        return tilt, rate
 
     def update(self, f_in: Arr, alpha: Arr) -> WashoutOutput:
         """One tick: washout input ``f_in`` = (f_x, f_y, a_z) (m/s²) and the pilot's angular
@@ -124,10 +148,7 @@ class Washout:
 
         # Tilt coordination, rate-limited.
         target = np.array([-self._kt_roll * f_low[1] / G0, self._kt_pitch * f_low[0] / G0])
-        step = np.clip(target - self._tilt, -self._tilt_step_max, self._tilt_step_max)
-        tilt = self._tilt + step
-        tilt_rate = step / dt
-        self._tilt = tilt
+        tilt, tilt_rate = self._limit_tilt(target)
 
         # Rotational channel.
         alpha_high = self._kar * self._hp_alpha.step(alpha)

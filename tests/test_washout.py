@@ -58,8 +58,24 @@ def test_tilt_rate_is_limited() -> None:
     assert np.max(np.abs(rates)) == pytest.approx(math.radians(3.0))  # and it is reached
 
 
+def test_tilt_rate_changes_smoothly_and_the_tilt_does_not_overshoot() -> None:
+    # A bare rate limiter reverses its rate in one tick, a step the canals feel; with the
+    # acceleration limit the rate changes by at most accel·dt per tick.
+    w = Washout(WashoutConfig(tilt_rate_limit_deg_s=3.0, tilt_accel_limit_deg_s2=6.0), DT)
+    out = _run(w, np.array([4.0, 0.0, 0.0]), np.zeros(3), 300) + _run(w, np.array([-4.0, 0.0, 0.0]), np.zeros(3), 900)
+    rate = np.array([o.tilt_rate[1] for o in out])
+    tilt = np.array([o.tilt[1] for o in out])
+    assert np.max(np.abs(np.diff(rate))) <= math.radians(6.0) * DT + 1e-12
+    assert np.max(np.abs(rate)) <= math.radians(3.0) + 1e-12
+    target = np.array([0.6 * o.f_low[0] / G0 for o in out])
+    assert tilt[-1] == pytest.approx(target[-1], abs=1e-4)  # it gets there
+    # the canal sees no step: the operator's pitch rate changes gradually
+    q = np.array([o.omega[1] for o in out])
+    assert np.max(np.abs(np.diff(q))) < 0.01
+
+
 def test_no_tilt_rate_limit_is_the_thesis_law() -> None:
-    w = Washout(WashoutConfig(tilt_rate_limit_deg_s=0.0), DT)
+    w = Washout(WashoutConfig(tilt_rate_limit_deg_s=0.0, tilt_accel_limit_deg_s2=0.0), DT)
     for o in _run(w, np.array([2.0, 1.0, 0.0]), np.zeros(3), 300):
         assert o.tilt[1] == pytest.approx(0.6 * o.f_low[0] / G0, abs=1e-15)
         assert o.tilt[0] == pytest.approx(-0.6 * o.f_low[1] / G0, abs=1e-15)

@@ -37,7 +37,7 @@ DURATION = 10.0  # s, the thesis's TF
 
 def thesis_config(base: Config, *, filter_model: bool, tilt: bool = True) -> Config:
     """The thesis's settings: no tilt-rate limit; for the filter model the pilot at CR."""
-    washout: dict[str, object] = {"tilt_rate_limit_deg_s": 0.0}
+    washout: dict[str, object] = {"tilt_rate_limit_deg_s": 0.0, "tilt_accel_limit_deg_s2": 0.0}
     if not tilt:
         washout["tilt_gain"] = (0.0, 0.0)
     sections: dict[str, dict[str, object]] = {"washout": washout}
@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         (
             "E.1.4-ratelimit",
             "filter-surge-ratelimit",
-            "Pitch axis vestibular response (surge input), 3 deg/s tilt-rate limit",
+            "Pitch axis vestibular response (surge input), tilt limited to 3 deg/s, 6 deg/s²",
             lambda s: _pilot_operator(s, "canal", 1),
             oto,
             None,
