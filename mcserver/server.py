@@ -13,13 +13,16 @@ queryable are answered at the next tick.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import json
 import math
 import os
+import queue
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -137,6 +140,9 @@ class Server:
         self.command_lengths = np.full(6, math.nan)
         self.started = time.monotonic()
         self.notifier = Notifier()
+        self._console: queue.Queue[tuple[str, bool] | None] = queue.Queue(maxsize=256)
+        self._console_thread = threading.Thread(target=self._console_writer, name="console", daemon=True)
+        self._console_thread.start()
         # I/O: Zenoh, CAN (and the in-process rig), the log.
         self.session = open_session(s.zenoh_listen, s.zenoh_connect)
         self.zio = ZenohIO(self.session, s.platform)
@@ -170,10 +176,20 @@ class Server:
         self._transition(State.STARTING, "bring-up: NMT start, CiA 402 enable sequence")
 
     # --- helpers ---------------------------------------------------------------------------
-    def say(self, text: str) -> None:
-        """One line for the operator (stderr stays for errors)."""
-        if not self.opts.quiet:
-            print(f"mcserver: {text}", flush=True)
+    def say(self, text: str, err: bool = False) -> None:
+        """One line for the operator, printed by the console thread: a stdout or stderr that
+        blocks (a full pipe, a slow journal) never holds up the loop; a full queue drops."""
+        if not self.opts.quiet or err:
+            with contextlib.suppress(queue.Full):
+                self._console.put_nowait((f"mcserver: {text}", err))
+
+    def _console_writer(self) -> None:
+        while True:
+            item = self._console.get()
+            if item is None:
+                return
+            line, err = item
+            print(line, file=sys.stderr if err else sys.stdout, flush=True)
 
     def _transition(self, state: State, reason: str) -> None:
         if state != self.state:
@@ -503,11 +519,9 @@ class Server:
                     self.overruns += 1
                     if end - self.last_overrun_report > 1.0:
                         self.last_overrun_report = end
-                        print(
-                            f"mcserver: overrun at tick {self.tick_no}: "
-                            f"{1e3 * (end - start):.2f} ms (total {self.overruns})",
-                            file=sys.stderr,
-                            flush=True,
+                        self.say(
+                            f"overrun at tick {self.tick_no}: {1e3 * (end - start):.2f} ms (total {self.overruns})",
+                            err=True,
                         )
                     while next_t <= end:  # no burst of catch-up ticks
                         next_t += period
@@ -537,3 +551,5 @@ class Server:
             f"stopped: {self.tick_no} ticks, {self.overruns} overruns, {self.rejected} rejected "
             f"samples, {self.writer.dropped} log records dropped; log {self.log_path}"
         )
+        self._console.put(None)
+        self._console_thread.join(timeout=2.0)

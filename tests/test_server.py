@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import time
 from collections.abc import Iterator
@@ -277,3 +278,26 @@ def test_a_drive_fault_while_engaged_descends_or_stops_and_is_logged(tmp_path: P
     assert faults and ("quick stop" in faults[0]["reason"] or "controlled descent" in faults[0]["reason"])
     L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
     assert np.all(L >= CFG.platform.leg_min) and np.all(L <= CFG.platform.leg_max)
+
+
+def test_systemd_notifications(tmp_path: Path) -> None:
+    import socket
+
+    addr = str(tmp_path / "notify.sock")
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(addr)
+    sock.settimeout(0.2)
+    sp = start_server(tmp_path / "log", "--duration", "4", env={"NOTIFY_SOCKET": addr, "WATCHDOG_USEC": "500000"})
+    got: list[str] = []
+    try:
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not any("STOPPING=1" in g for g in got):
+            with contextlib.suppress(TimeoutError):
+                got.append(sock.recv(4096).decode())
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+        sock.close()
+    assert any(g.startswith("READY=1") for g in got), got
+    assert sum("WATCHDOG=1" in g for g in got) >= 4  # every 0.25 s for about 4 s
+    assert got[-1] == "STOPPING=1"
