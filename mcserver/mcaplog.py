@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import struct
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -146,16 +146,19 @@ def _iter_records(path: Path, run: Run) -> Iterator[tuple[str, int, bytes]]:
             return  # truncated inside a record: everything before it was read
 
 
-def read_run(path: str | Path) -> Run:
-    """Read an MCAP log (finished or not) into a :class:`Run`."""
+def read_run(path: str | Path, progress: Callable[[int], None] | None = None, every: int = 100_000) -> Run:
+    """Read an MCAP log (finished or not) into a :class:`Run`; ``progress`` is called with the
+    count every ``every`` messages (long files)."""
     p = Path(path)
     if not p.is_file():
         raise LogError(f"no such log: {p}")
     run = Run(p)
     try:
-        for topic, log_time, data in _iter_records(p, run):
+        for n, (topic, log_time, data) in enumerate(_iter_records(p, run), start=1):
             run.topics.setdefault(topic, []).append(json.loads(data))
             run.log_times.setdefault(topic, []).append(log_time)
+            if progress is not None and n % every == 0:
+                progress(n)
     except OSError as e:
         raise LogError(f"cannot read {p}: {e.strerror or e}") from e
     if not run.finished:

@@ -282,6 +282,30 @@ def plot(runs: list[Run], out: Path) -> list[str]:
     axp.grid(alpha=0.3)
     axp.legend(fontsize=6, ncol=2)
     save(fig, "operator_motion.png")
+    for key, title, curves in (
+        ("surge_washout", "Surge input and washout (m/s², tilt ×10 rad)", (
+            ("/cueing/pilot", "accel", 0, 1.0, "ẍ_p"), ("/cueing/pilot", "specific_force", 0, 1.0, "F_X"),
+            ("/cueing/operator", "f_high", 0, 1.0, "KAT·F_XH"), ("/cueing/operator", "f_low", 0, 1.0, "F_XL"),
+            ("/cueing/operator", "tilt", 1, 10.0, "θ_t ×10"),
+        )),
+        ("pitch_washout", "Pitch acceleration input and washout (rad/s²)", (
+            ("/aircraft/input", "alpha", 1, 1.0, "q̇"), ("/cueing/operator", "alpha_high", 1, 1.0, "KAR·q̇_h"),
+        )),
+    ):  # fmt: skip
+        fig, axp = plt.subplots(figsize=(7, 3.6))
+        for j, (run, t, rows) in enumerate(series):
+            for i, (topic, name, col, scale, lab) in enumerate(curves):
+                rr = rows.get(topic)
+                v = _arr(run, topic, name, rr) if rr is not None else _arr(run, topic, name)
+                if v.size:
+                    tt = t[: len(v)] if rr is not None else np.arange(len(v)) / _config(run).loop.rate_hz
+                    style = styles[j][0] if j == 0 else styles[j][1]
+                    axp.plot(tt, v[:, col] * scale, style, color=f"C{i}", label=f"{lab} ({names[j]})")
+        axp.set_title(title)
+        axp.set_xlabel("t (s)")
+        axp.grid(alpha=0.3)
+        axp.legend(fontsize=6, ncol=2)
+        save(fig, f"{key}.png")
     for key, title, name, topic in (
         ("legs", "Actuator lengths (m)", "lengths", "/platform/command"),
         (
@@ -412,7 +436,11 @@ def report(paths: list[str | Path], out: str | Path, progress: bool = True) -> d
         if progress:
             size = Path(p).stat().st_size if Path(p).exists() else 0
             print(f"report: reading {p} ({size / 1e6:.1f} MB)...", file=sys.stderr, flush=True)
-        runs.append(read_run(p))
+
+        def tell(n: int, p: str | Path = p) -> None:
+            print(f"report: {p}: {n} messages read", file=sys.stderr, flush=True)
+
+        runs.append(read_run(p, progress=tell if progress else None))
     if progress:
         print("report: computing metrics...", file=sys.stderr, flush=True)
     metrics = [run_metrics(r) for r in runs]

@@ -126,6 +126,8 @@ class Server:
         self.bringup_t0 = time.monotonic()
         self.quick_stopping = False
         self.gain = 0.0
+        self._gain_lin = 0.0  # the fade before its smoothstep, 0..1
+        self.missing_count = np.zeros(6, dtype=int)  # ticks in a row without each drive's TPDO
         self.parking_phase = 0
         self.exit_requested = ""
         self.engage_on_park = opts.engage
@@ -297,7 +299,7 @@ class Server:
         """A TPDO that misses one tick (a late answer) is bridged with the drive's last
         measurement; ``can.missing_tpdo_ticks`` misses in a row are a fault."""
         missing = ~np.isfinite(r.lengths)
-        self.missing_count = np.where(missing, getattr(self, "missing_count", 0) + 1, 0)
+        self.missing_count = np.where(missing, self.missing_count + 1, 0)
         if not missing.any() or np.any(self.missing_count >= self.cfg.can.missing_tpdo_ticks):
             return r
         if not np.all(np.isfinite(self.link.lengths)):
@@ -308,7 +310,7 @@ class Server:
 
     def _update_gain(self, now: float, target: float) -> float:
         step = self.dt / self.cfg.server.fade_s
-        lin = getattr(self, "_gain_lin", 0.0)
+        lin = self._gain_lin
         lin = min(target, lin + step) if lin < target else max(target, lin - step)
         self._gain_lin = lin
         self.gain = smoothstep(lin)
