@@ -234,7 +234,11 @@ def plot(runs: list[Run], out: Path) -> list[str]:
     styles = [("-", "--"), (":", "-.")]
     names = [r.path.stem for r in runs]
 
-    def save(fig: Any, name: str) -> None:
+    def save(fig: Any, axp: Any, title: str, name: str, ncol: int = 2) -> None:
+        axp.set_title(title)
+        axp.set_xlabel("t (s)")
+        axp.grid(alpha=0.3)
+        axp.legend(fontsize=6, ncol=ncol)
         fig.tight_layout()
         fig.savefig(out / name, dpi=100)
         plt.close(fig)
@@ -259,12 +263,8 @@ def plot(runs: list[Run], out: Path) -> list[str]:
                     color="C1" if j == 0 else "C3",
                     label=f"operator ({names[j]})",
                 )
-        axp.set_title(title)
-        axp.set_xlabel("t (s)")
         axp.set_ylabel("threshold units")
-        axp.grid(alpha=0.3)
-        axp.legend(fontsize=7)
-        save(fig, f"{key}.png")
+        save(fig, axp, title, f"{key}.png", ncol=1)
     fig, axp = plt.subplots(figsize=(7, 3.6))
     for j, (run, t, rows) in enumerate(series):
         pose = _arr(run, "/cueing/operator", "pose", rows["/cueing/operator"])
@@ -277,11 +277,7 @@ def plot(runs: list[Run], out: Path) -> list[str]:
                     color=f"C{i}",
                     label=f"{lab} ({names[j]})",
                 )
-    axp.set_title("Operator motion (m, rad)")
-    axp.set_xlabel("t (s)")
-    axp.grid(alpha=0.3)
-    axp.legend(fontsize=6, ncol=2)
-    save(fig, "operator_motion.png")
+    save(fig, axp, "Operator motion (m, rad)", "operator_motion.png")
     for key, title, curves in (
         ("surge_washout", "Surge input and washout (m/s², tilt ×10 rad)", (
             ("/cueing/pilot", "accel", 0, 1.0, "ẍ_p"), ("/cueing/pilot", "specific_force", 0, 1.0, "F_X"),
@@ -301,11 +297,7 @@ def plot(runs: list[Run], out: Path) -> list[str]:
                     tt = t[: len(v)] if rr is not None else np.arange(len(v)) / _config(run).loop.rate_hz
                     style = styles[j][0] if j == 0 else styles[j][1]
                     axp.plot(tt, v[:, col] * scale, style, color=f"C{i}", label=f"{lab} ({names[j]})")
-        axp.set_title(title)
-        axp.set_xlabel("t (s)")
-        axp.grid(alpha=0.3)
-        axp.legend(fontsize=6, ncol=2)
-        save(fig, f"{key}.png")
+        save(fig, axp, title, f"{key}.png")
     for key, title, name, topic in (
         ("legs", "Actuator lengths (m)", "lengths", "/platform/command"),
         (
@@ -333,11 +325,7 @@ def plot(runs: list[Run], out: Path) -> list[str]:
                         color=f"C{i}",
                         label=f"{i + 1} ({names[j]})",
                     )
-        axp.set_title(title)
-        axp.set_xlabel("t (s)")
-        axp.grid(alpha=0.3)
-        axp.legend(fontsize=6, ncol=2)
-        save(fig, f"{key}.png")
+        save(fig, axp, title, f"{key}.png")
     return files
 
 
