@@ -453,6 +453,7 @@ class Server:
             "cue_gain": round(self.gain, 4),
             "log": str(self.log_path),
             "log_dropped": self.writer.dropped,
+            "log_error": self.writer.error,
         }
 
     # --- the loop --------------------------------------------------------------------------

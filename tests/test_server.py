@@ -301,3 +301,21 @@ def test_systemd_notifications(tmp_path: Path) -> None:
     assert any(g.startswith("READY=1") for g in got), got
     assert sum("WATCHDOG=1" in g for g in got) >= 4  # every 0.25 s for about 4 s
     assert got[-1] == "STOPPING=1"
+
+
+def test_an_unwritable_log_directory_degrades_logging_loudly_but_motion_goes_on(tmp_path: Path) -> None:
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("a file where the log directory should be")
+    sp = start_server(blocker / "logs", "--engage")
+    try:
+        st = sp.wait_state("ENGAGED", timeout=25)
+        assert "cannot write log" in st["log_error"]
+        for i in range(1, 120):
+            sp.put(sample(i, [1.5, 0.0, 0.0]))
+            time.sleep(0.01)
+        moving = sp.status()
+        assert moving is not None and moving["state"] == "ENGAGED"
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+    assert any("LOGGING DEGRADED" in line for line in sp.lines)
