@@ -74,6 +74,7 @@ class SimRig:
         self.send_errors = 0
         self._last_heartbeat = -1e9
         self._stop = threading.Event()
+        self.thread: threading.Thread | None = None  # set by start_thread
 
     @property
     def time(self) -> float:
@@ -184,15 +185,14 @@ class SimRig:
         self._stop.clear()
         th = threading.Thread(target=self.serve, args=(self._stop,), name="sim-rig", daemon=True)
         th.start()
-        self._thread = th
+        self.thread = th
         return th
 
     def stop(self) -> None:
         """End :meth:`serve` / the thread."""
         self._stop.set()
-        th = getattr(self, "_thread", None)
-        if th is not None:
-            th.join(timeout=2.0)
+        if self.thread is not None:
+            self.thread.join(timeout=2.0)
 
     @staticmethod
     def heartbeat_id(node: int) -> int:

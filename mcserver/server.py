@@ -81,10 +81,25 @@ def park_lengths(core: MotionCore) -> Arr:
     return core.kinematics.inverse(np.array([0.0, 0.0, lo, 0.0, 0.0, 0.0]))
 
 
-def realtime_setup(cfg: Config) -> list[str]:
-    """Best-effort SCHED_FIFO, CPU affinity and mlockall; returns what was (not) done."""
+def realtime_setup(cfg: Config, helpers: list[threading.Thread] | None = None) -> list[str]:
+    """Best-effort SCHED_FIFO, CPU affinity and mlockall; returns what was (not) done.
+
+    The helper threads (log writer, status, console, in-process rig) get SCHED_FIFO one
+    priority below the loop: a helper preempted by an ordinary process while it holds the GIL
+    would otherwise hold up the loop behind it (priority inversion through the GIL)."""
     out = []
     s = cfg.server
+    if s.realtime_priority > 1:
+        done = 0
+        for th in helpers or []:
+            if th.native_id is None:
+                continue
+            try:
+                os.sched_setscheduler(th.native_id, os.SCHED_FIFO, os.sched_param(s.realtime_priority - 1))
+                done += 1
+            except OSError:
+                pass
+        out.append(f"{done} helper threads at SCHED_FIFO priority {s.realtime_priority - 1}")
     if s.cpu >= 0:
         try:
             os.sched_setaffinity(0, {s.cpu})
@@ -467,7 +482,10 @@ class Server:
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
         sys.setswitchinterval(0.0005)  # let the loop thread win the GIL back quickly
-        for line in realtime_setup(self.cfg):
+        helpers = [self.writer.thread, self.zio.status_thread, self._console_thread]
+        if self.rig is not None and self.rig.thread is not None:
+            helpers.append(self.rig.thread)
+        for line in realtime_setup(self.cfg, helpers):
             self.say(f"real-time: {line}")
         sc = self.cfg.server
         self.say(

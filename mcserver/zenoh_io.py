@@ -71,8 +71,8 @@ class ZenohIO:
         self.status_pub = session.declare_publisher(f"{self.prefix}/status")
         self._status_q: queue.Queue[bytes | None] = queue.Queue(maxsize=4)
         self.status_dropped = 0
-        self._status_thread = threading.Thread(target=self._publish_status, name="status", daemon=True)
-        self._status_thread.start()
+        self.status_thread = threading.Thread(target=self._publish_status, name="status", daemon=True)
+        self.status_thread.start()
 
     # --- input -----------------------------------------------------------------------------
     def newest_sample(self) -> bytes | None:
@@ -133,5 +133,5 @@ class ZenohIO:
         """Stop the status thread and close the session."""
         with contextlib.suppress(queue.Full):
             self._status_q.put(None, timeout=1.0)
-        self._status_thread.join(timeout=2.0)
+        self.status_thread.join(timeout=2.0)
         self.session.close()  # type: ignore[no-untyped-call]
