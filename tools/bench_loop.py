@@ -111,6 +111,7 @@ def main() -> int:
         "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
         "server_realtime_priority": args.realtime,
         "lateness_p99_ratio_server_to_bare": float(np.percentile(lateness, 99) / np.percentile(bare_late, 99)),
+        "server_states": [f"{m['state']}: {m['reason']}" for m in run.topics.get("/server/state", [])],
         "server_exit": server.returncode,
         "server_last_lines": out.strip().splitlines()[-3:],
     }
