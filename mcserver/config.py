@@ -238,7 +238,7 @@ class CanConfig:
     )
     bring_up_timeout_s: float = field(default=2.0, metadata=_rng(0.05, 60.0, doc="NMT start to operation enabled, s"))
     missing_tpdo_ticks: int = field(
-        default=2,
+        default=3,
         metadata=_rng(1, 1000, doc="a drive's TPDO missing this many ticks in a row is a fault"),
     )
     max_frames_per_tick: int = field(default=200, metadata=_rng(10, 100_000, doc="more in one tick is a bus flood"))

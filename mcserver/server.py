@@ -143,6 +143,7 @@ class Server:
         self.gain = 0.0
         self._gain_lin = 0.0  # the fade before its smoothstep, 0..1
         self.missing_count = np.zeros(6, dtype=int)  # ticks in a row without each drive's TPDO
+        self.last_send_t = time.monotonic()
         self.parking_phase = 0
         self.exit_requested = ""
         self.engage_on_park = opts.engage
@@ -314,7 +315,12 @@ class Server:
         """A TPDO that misses one tick (a late answer) is bridged with the drive's last
         measurement; ``can.missing_tpdo_ticks`` misses in a row are a fault."""
         missing = ~np.isfinite(r.lengths)
-        self.missing_count = np.where(missing, self.missing_count + 1, 0)
+        # The drives answer within the tick after SYNC; when this loop itself came back late
+        # and collects sooner than half a period after its last SYNC, a missing answer is not
+        # the drive's fault and is not counted (it is still bridged with the last value).
+        window = time.monotonic() - self.last_send_t
+        counted = missing if window >= 0.5 * self.dt else np.zeros(6, dtype=bool)
+        self.missing_count = np.where(missing, self.missing_count + counted, 0)
         if not missing.any() or np.any(self.missing_count >= self.cfg.can.missing_tpdo_ticks):
             return r
         if not np.all(np.isfinite(self.link.lengths)):
@@ -358,6 +364,7 @@ class Server:
             self.rejected += 1
         lengths, word, status = self._commands(r, record)
         problems = self.link.send(lengths, word)
+        self.last_send_t = time.monotonic()
         if problems and self.state not in (State.FAULT, State.ESTOP, State.STARTING):
             self._fault(problems[0], r, record)
         self.command_lengths = np.asarray(lengths, dtype=float)
