@@ -84,6 +84,13 @@ class ServerProcess:
         """Publish one raw input payload from the test's own session."""
         self.session.put(f"motion/{self.platform}/aircraft", payload)
 
+    def wait_exit(self, timeout: float = 90.0) -> str:
+        """Wait for the server to end on its own (``--duration``); assert it exited 0."""
+        out, _ = self.proc.communicate(timeout=timeout)
+        self.lines += out.splitlines()
+        assert self.proc.returncode == 0, out
+        return out
+
     def stop(self, sig: int = signal.SIGTERM, timeout: float = 60.0) -> int:
         """Signal the server and wait for it; returns its exit code."""
         if self.proc.poll() is None:

@@ -59,15 +59,9 @@ def test_a_jsbsim_737_flight_through_the_server(tmp_path: Path) -> None:
     sp = start_server(tmp_path / "log", "--engage", "--duration", "36")
     try:
         sp.wait_state("ENGAGED", timeout=20)
-        pub = subprocess.Popen(
-            [sys.executable, "-m", "mcserver.publisher", "--jsbsim", "--connect", sp.endpoint,
-             "--platform", sp.platform, "--rate", "60", "--duration", "25", "--delay", "0.2"],
-            stdout=subprocess.DEVNULL,
-        )  # fmt: skip
-        sp.proc.wait(timeout=90)
+        pub = sp.publisher("--jsbsim", "--rate", "60", "--duration", "25", "--delay", "0.2")
+        sp.wait_exit(timeout=90)
         pub.wait(timeout=30)
-        out, _ = sp.proc.communicate()
-        assert sp.proc.returncode == 0, out
         run = read_run(sp.log_path())
     finally:
         sp.close()

@@ -45,10 +45,8 @@ def test_publisher_to_server_to_rig_to_log(tmp_path: Path) -> None:
     try:
         sp.wait_state("ENGAGED", timeout=20)
         pub = sp.publisher("--profile", "thesis-combined", "--rate", "100", "--duration", "12", "--delay", "0.2")
-        sp.proc.wait(timeout=60)  # --duration ends it
+        sp.wait_exit(timeout=60)  # --duration ends it
         pub.wait(timeout=30)
-        out, _ = sp.proc.communicate()
-        assert sp.proc.returncode == 0, out
         run = read_run(sp.log_path())
     finally:
         sp.close()
