@@ -26,6 +26,9 @@ def _slow_host_config(path: Path) -> Path:
     text = re.sub(r"missing_tpdo_ticks = [0-9]+", "missing_tpdo_ticks = 30", text)
     text = re.sub(r"bring_up_timeout_s = [0-9.]+", "bring_up_timeout_s = 30.0", text)
     text = re.sub(r"stale_after_ms = [0-9.]+", "stale_after_ms = 1000.0", text)
+    # A starved guest can stretch the servo's lag across ticks: judge the chain, not the guest.
+    text = re.sub(r"following_error_window = [0-9.]+", "following_error_window = 0.5", text)
+    text = re.sub(r"following_error_ticks = [0-9]+", "following_error_ticks = 100", text)
     out = path / "slow.toml"
     out.write_text(text)
     load_config(out)  # still valid
@@ -68,7 +71,8 @@ def test_zenoh_to_server_to_separate_rig_over_vcan(tmp_path: Path) -> None:
                 p.wait(timeout=30)
     run = read_run(next(tmp_path.glob("*.mcap")))
     states = [m["state"] for m in run.topics["/server/state"]]
-    assert "ENGAGED" in states and states[-2:] == ["PARKED", "STOPPED"], (states, out)
+    reasons = [f"{m['state']}: {m['reason']}" for m in run.topics["/server/state"]]
+    assert "ENGAGED" in states and states[-2:] == ["PARKED", "STOPPED"], reasons
     cmds = run.topics["/platform/command"]
     L = np.array([m["lengths"] for m in cmds], dtype=float)
     assert np.all(L >= cfg.platform.leg_min) and np.all(L <= cfg.platform.leg_max)
