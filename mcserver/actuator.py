@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .arrays import clip
 from .config import ActuatorConfig
 
 Arr = NDArray[np.float64]
@@ -47,7 +48,7 @@ class ServoActuators:
         x = start
         for _ in range(self.cfg.substeps):
             exact = command + (x - command) * self.decay - x
-            x = x + np.clip(exact, -self.max_step, self.max_step)
+            x = x + clip(exact, -self.max_step, self.max_step)
         self.velocity = (x - start) / self.dt
         self.lengths = x
         return x.copy()

@@ -8,8 +8,8 @@ platform mounting points in PLATRF and ``B_i`` the base points in NPLATRF:
     l_i  = |B_i − PM_i|                             (eq. 2.6-3)
 
 Forward kinematics solves ``l(q) = l_measured`` by Newton–Raphson with the analytic Jacobian
-``∂l_i/∂q = [n_iᵀ, n_iᵀ·(∂T/∂φ zd_i), n_iᵀ·(∂T/∂θ zd_i), n_iᵀ·(∂T/∂ψ zd_i)]`` with
-``n_i = (PM_i − B_i)/l_i``, warm-started from the last pose. It reports its iterations and
+``∂l_i/∂q = [n_iᵀ, (T·zd_i × n_i)ᵀ·E]`` with ``n_i = (PM_i − B_i)/l_i`` and ``E`` the map from
+Euler rates to angular velocity, warm-started from the last pose. It reports its iterations and
 residual and returns a failure — never a silently wrong pose — when it does not converge.
 """
 
@@ -26,23 +26,32 @@ from .config import PlatformConfig
 Arr = NDArray[np.float64]
 
 
-def _rotations(phi: float, theta: float, psi: float) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr]:
+def rotation(phi: float, theta: float, psi: float) -> Arr:
+    """T(φ, θ, ψ) = Rz(ψ)·Ry(θ)·Rx(φ): PLATRF → NPLATRF (eq. 2.6-1)."""
+    return _rotation_and_rates(phi, theta, psi)[0]
+
+
+def _rotation_and_rates(phi: float, theta: float, psi: float) -> tuple[Arr, Arr]:
+    """T = Rz(ψ)·Ry(θ)·Rx(φ) and E, the map from Euler rates to the angular velocity in
+    NPLATRF (ω = E·[φ̇, θ̇, ψ̇]): columns Rz·Ry·e_x, Rz·e_y, e_z."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cf, -sf], [0.0, sf, cf]])
-    Ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
-    Rz = np.array([[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]])
-    dRx = np.array([[0.0, 0.0, 0.0], [0.0, -sf, -cf], [0.0, cf, -sf]])
-    dRy = np.array([[-st, 0.0, ct], [0.0, 0.0, 0.0], [-ct, 0.0, -st]])
-    dRz = np.array([[-sp, -cp, 0.0], [cp, -sp, 0.0], [0.0, 0.0, 0.0]])
-    return Rx, Ry, Rz, dRx, dRy, dRz
+    T = np.array(
+        [
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+    E = np.array([[cp * ct, -sp, 0.0], [sp * ct, cp, 0.0], [-st, 0.0, 1.0]])
+    return T, E
 
 
 def mounting_points(zd: Arr, pose: Arr) -> Arr:
     """PM1..PM6 in NPLATRF (eq. 2.6-1) for platform points ``zd`` (PLATRF) at ``pose``."""
-    Rx, Ry, Rz, *_ = _rotations(float(pose[3]), float(pose[4]), float(pose[5]))
-    out: Arr = zd @ (Rz @ Ry @ Rx).T + pose[:3]
+    x, y, z, phi, theta, psi = (float(v) for v in pose)
+    out: Arr = zd @ rotation(phi, theta, psi).T + np.array([x, y, z])
     return out
 
 
@@ -65,6 +74,8 @@ class Kinematics:
         self.base = np.array(platform.base_points, dtype=float)  # NPLATRF, m
         self.tolerance = tolerance  # residual on leg lengths, m
         self.max_iter = max_iter
+        self._zd_t = np.ascontiguousarray(self.zd.T)  # (3, 6)
+        self._base_t = np.ascontiguousarray(self.base.T)
         self.neutral_lengths = self.inverse(np.zeros(6))
         # Below this the legs cannot be: the mounting geometry would have to pass through itself.
         self._base_z = float(np.min(self.base[:, 2]))
@@ -75,23 +86,47 @@ class Kinematics:
 
     def inverse(self, pose: Arr) -> Arr:
         """Leg lengths for a pose (eq. 2.6-3), m."""
-        d = self.mounting_points(pose) - self.base
-        out: Arr = np.sqrt(np.einsum("ij,ij->i", d, d))
+        x, y, z, phi, theta, psi = np.asarray(pose, dtype=float).tolist()
+        d = rotation(phi, theta, psi) @ self._zd_t - self._base_t  # (3, 6)
+        d[0] += x
+        d[1] += y
+        d[2] += z
+        out: Arr = np.sqrt(np.einsum("ij,ij->j", d, d))
         return out
 
     def lengths_and_jacobian(self, pose: Arr) -> tuple[Arr, Arr]:
         """Leg lengths and their 6×6 Jacobian ∂l/∂pose at ``pose``."""
-        Rx, Ry, Rz, dRx, dRy, dRz = _rotations(float(pose[3]), float(pose[4]), float(pose[5]))
-        T = Rz @ Ry @ Rx
-        d = self.zd @ T.T + pose[:3] - self.base
-        lengths = np.sqrt(np.einsum("ij,ij->i", d, d))
-        n = d / lengths[:, None]
-        J = np.empty((6, 6))
-        J[:, :3] = n
-        J[:, 3] = np.einsum("ij,ij->i", n, self.zd @ (Rz @ Ry @ dRx).T)
-        J[:, 4] = np.einsum("ij,ij->i", n, self.zd @ (Rz @ dRy @ Rx).T)
-        J[:, 5] = np.einsum("ij,ij->i", n, self.zd @ (dRz @ Ry @ Rx).T)
+        lengths, J, _ = self._evaluate(pose)
         return lengths, J
+
+    def _evaluate(self, pose: Arr) -> tuple[Arr, Arr, Arr]:
+        """Leg lengths l (m), the Jacobian ∂l/∂q and the mounting points' z (m) at ``pose``."""
+        lengths, r, d, E = self._legs(pose)
+        return lengths, self._jacobian(lengths, r, d, E), d[2] + self._base_t[2]
+
+    def _legs(self, pose: Arr) -> tuple[Arr, Arr, Arr, Arr]:
+        """Lengths l_i, r_i = T·zd_i, d_i = PM_i − B_i (3×6 arrays) and E at ``pose``."""
+        x, y, z, phi, theta, psi = pose.tolist()
+        T, E = _rotation_and_rates(phi, theta, psi)
+        r = T @ self._zd_t
+        d = r - self._base_t
+        d[0] += x
+        d[1] += y
+        d[2] += z
+        lengths: Arr = np.sqrt(np.einsum("ij,ij->j", d, d))
+        return lengths, r, d, E
+
+    @staticmethod
+    def _jacobian(lengths: Arr, r: Arr, d: Arr, E: Arr) -> Arr:
+        """∂l_i/∂p = n_i and ∂l_i/∂(φ, θ, ψ) = (r_i × n_i)ᵀ·E, with n_i = d_i / l_i."""
+        n = d / lengths
+        rx, ry, rz = r
+        nx, ny, nz = n
+        r_cross_n = np.array([ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx])
+        J = np.empty((6, 6))
+        J[:, :3] = n.T
+        J[:, 3:] = r_cross_n.T @ E
+        return J
 
     def forward(self, lengths: Arr, guess: Arr | None = None) -> FKResult:
         """The pose whose legs have ``lengths``, by Newton–Raphson from ``guess`` (default
@@ -99,27 +134,27 @@ class Kinematics:
         the pose within about 1e-9 m / 1e-9 rad. Never raises."""
         target = np.asarray(lengths, dtype=float)
         q = np.zeros(6) if guess is None else np.array(guess, dtype=float)
-        if target.shape != (6,) or not np.all(np.isfinite(target)) or np.any(target <= 0.0):
+        if target.shape != (6,) or not all(math.isfinite(v) and v > 0.0 for v in target.tolist()):
             return FKResult(False, q, 0, math.inf, "lengths must be six finite positive values")
-        if not np.all(np.isfinite(q)):
+        if q.shape != (6,) or not math.isfinite(q.sum()):
             q = np.zeros(6)
         residual = math.inf
         for it in range(self.max_iter + 1):
-            current, J = self.lengths_and_jacobian(q)
+            current, rot, d, E = self._legs(q)
             r = current - target
-            residual = float(np.max(np.abs(r)))
+            residual = float(np.abs(r).max())
             if residual <= self.tolerance:
-                return self._checked(q, it, residual)
+                return self._checked(q, it, residual, d[2] + self._base_t[2])
             if it == self.max_iter:
                 break
             try:
-                dq = np.linalg.solve(J, -r)
+                dq = np.linalg.solve(self._jacobian(current, rot, d, E), -r)
             except np.linalg.LinAlgError:
                 return FKResult(False, q, it, residual, "singular Jacobian")
             # Keep each step within reason: a wild step means the lengths are unreachable.
-            scale = max(1.0, float(np.max(np.abs(dq))) / 0.5)
+            scale = max(1.0, float(np.abs(dq).max()) / 0.5)
             q = q + dq / scale
-            if not np.all(np.isfinite(q)):
+            if not math.isfinite(q.sum()):  # a NaN or an infinity anywhere
                 return FKResult(False, q, it + 1, math.inf, "diverged")
         return FKResult(
             False,
@@ -130,11 +165,11 @@ class Kinematics:
             "no pose reaches these lengths near the last one",
         )
 
-    def _checked(self, q: Arr, iterations: int, residual: float) -> FKResult:
+    def _checked(self, q: Arr, iterations: int, residual: float, pm_z: Arr) -> FKResult:
         # A converged solution must be the physical branch: platform above the base plane and
         # attitudes short of the Euler singularity.
         if abs(q[4]) > 1.4 or abs(q[3]) > math.pi / 2:
             return FKResult(False, q, iterations, residual, "converged to a non-physical attitude")
-        if np.any(self.mounting_points(q)[:, 2] >= self._base_z):
+        if float(pm_z.max()) >= self._base_z:
             return FKResult(False, q, iterations, residual, "converged below the base (mirror)")
         return FKResult(True, q, iterations, residual)

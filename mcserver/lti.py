@@ -92,7 +92,7 @@ class DiscreteFilter:
     (``y[k] = C x[k] + D u[k]``), then advances the state to the next tick.
     """
 
-    __slots__ = ("Ad", "Bd", "C", "D", "channels", "dt", "x")
+    __slots__ = ("Ad", "Bd", "C", "D", "_A", "_B", "_C", "_x", "channels", "dt", "order")
 
     def __init__(
         self,
@@ -111,7 +111,24 @@ class DiscreteFilter:
         self.D = np.array([ss.D for ss in systems])  # (channels,)
         self.dt = dt
         self.channels = len(systems)
-        self.x = np.zeros_like(self.Bd)  # state, (channels, n)
+        self.order = orders.pop()
+        # The bank as one block-diagonal system on the stacked state (channel-major), so a tick
+        # is two small matrix products instead of a loop or an einsum per channel.
+        c, n = self.channels, self.order
+        self._A = np.zeros((c * n, c * n))
+        self._B = np.zeros((c * n, c))
+        self._C = np.zeros((c, c * n))
+        for k in range(c):
+            blk = slice(k * n, (k + 1) * n)
+            self._A[blk, blk] = self.Ad[k]
+            self._B[blk, k] = self.Bd[k]
+            self._C[k, blk] = self.C[k]
+        self._x = np.zeros(c * n)
+
+    @property
+    def x(self) -> Arr:
+        """The state, shape ``(channels, order)`` (a view: writing it sets the state)."""
+        return self._x.reshape(self.channels, self.order)
 
     @classmethod
     def same(cls, num: Sequence[float], den: Sequence[float], dt: float, channels: int) -> DiscreteFilter:
@@ -120,17 +137,17 @@ class DiscreteFilter:
 
     def reset(self) -> None:
         """Return every channel to rest (zero state)."""
-        self.x[:] = 0.0
+        self._x[:] = 0.0
 
     def output(self, u: Arr) -> Arr:
         """This tick's outputs for inputs ``u`` without advancing the state."""
-        y: Arr = np.einsum("cn,cn->c", self.C, self.x) + self.D * u
+        y: Arr = self._C @ self._x + self.D * u
         return y
 
     def step(self, u: Arr) -> Arr:
         """Advance one tick with inputs ``u`` (shape ``(channels,)``); returns the outputs."""
-        y = self.output(u)
-        self.x = np.einsum("cij,cj->ci", self.Ad, self.x) + self.Bd * u[:, None]
+        y: Arr = self._C @ self._x + self.D * u
+        self._x = self._A @ self._x + self._B @ u
         return y
 
 

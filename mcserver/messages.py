@@ -46,6 +46,20 @@ def _fields(cls: type) -> list[tuple[str, str, Size | None]]:
     return out
 
 
+#: Compact, standard JSON: ``allow_nan=False`` makes a non-finite number an error, not ``NaN``.
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    return names
+
+
 def _json_safe(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -90,22 +104,31 @@ class Message:
         }
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready values (numpy arrays become lists)."""
+        """Plain JSON-ready values (numpy arrays become lists, non-finite numbers ``None``)."""
+        return {k: _json_safe(v) for k, v in self._plain().items()}
+
+    def _plain(self) -> dict[str, Any]:
+        """Field values as Python scalars and lists, non-finite numbers still in place."""
         out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            v = getattr(self, f.name)
+        for name in _field_names(type(self)):
+            v = getattr(self, name)
             if isinstance(v, np.ndarray):
                 v = v.tolist()
             elif isinstance(v, tuple):
                 v = list(v)
             elif isinstance(v, np.generic):
                 v = v.item()
-            out[f.name] = _json_safe(v)
+            out[name] = v
         return out
 
     def encode(self) -> bytes:
-        """JSON bytes for the log."""
-        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False).encode()
+        """JSON bytes for the log. The common case (every number finite) is encoded in one pass;
+        only a message holding NaN or an infinity is walked to turn those into ``null``."""
+        plain = self._plain()
+        try:
+            return _ENCODER.encode(plain).encode()
+        except ValueError:  # a non-finite number: JSON has none
+            return _ENCODER.encode({k: _json_safe(v) for k, v in plain.items()}).encode()
 
     @classmethod
     def decode(cls, data: bytes | str | dict[str, Any]) -> Self:

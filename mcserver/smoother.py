@@ -28,6 +28,7 @@ from ruckig import (
     Synchronization,
 )
 
+from .arrays import clip
 from .config import SmootherConfig
 
 Arr = NDArray[np.float64]
@@ -165,19 +166,19 @@ class LegSmoother:
         a = (v - self._last_target_velocity) / self.dt
         self._last_target = target
         self._last_target_velocity = v
-        v = np.clip(v, -self._v_max, self._v_max)
-        a = np.clip(a, -self._a_max, self._a_max)
+        v = clip(v, -self._v_max, self._v_max)
+        a = clip(a, -self._a_max, self._a_max)
         # From (v, a) the velocity still grows by a·|a|/(2 j) before a can reach 0: keep that
         # inside ±v_max too.
         room_up = np.sqrt(2.0 * self._j_max * np.maximum(self._v_max - v, 0.0))
         room_down = np.sqrt(2.0 * self._j_max * np.maximum(self._v_max + v, 0.0))
-        a = np.clip(a, -room_down, room_up)
+        a = clip(a, -room_down, room_up)
         L = self._lead
-        p = np.clip(target + v * L + 0.5 * a * L * L, self.lower, self.upper)
-        v_lead = np.clip(v + a * L, -self._v_max, self._v_max)
+        p = clip(target + v * L + 0.5 * a * L * L, self.lower, self.upper)
+        v_lead = clip(v + a * L, -self._v_max, self._v_max)
         room_up = np.sqrt(2.0 * self._j_max * np.maximum(self._v_max - v_lead, 0.0))
         room_down = np.sqrt(2.0 * self._j_max * np.maximum(self._v_max + v_lead, 0.0))
-        return p, v_lead, np.clip(a, -room_down, room_up)
+        return p, v_lead, clip(a, -room_down, room_up)
 
     def update(self, target: Arr) -> SmootherOutput:
         """Advance one tick towards the (clamped) target lengths; never raises. On a ruckig

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .arrays import clip
 from .config import WashoutConfig
 from .frames import (
     G0,
@@ -119,7 +120,7 @@ class Washout:
             speed = np.minimum(speed, np.sqrt(2.0 * self._tilt_accel_max * np.abs(err)))
             wanted = np.sign(err) * speed
             dv = self._tilt_accel_max * dt
-            rate = np.clip(wanted, self._tilt_rate - dv, self._tilt_rate + dv)
+            rate = clip(wanted, self._tilt_rate - dv, self._tilt_rate + dv)
         else:
             rate = np.sign(err) * speed
         tilt = self._tilt + rate * dt
