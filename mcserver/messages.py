@@ -135,7 +135,10 @@ class Message:
         """Inverse of :meth:`encode` (lists stay lists; ``null`` becomes NaN)."""
         d = data if isinstance(data, dict) else json.loads(data)
         kwargs: dict[str, Any] = {}
+        defaults = {f.name for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}  # type: ignore[arg-type]
         for name, _, size in _fields(cls):
+            if name not in d and name in defaults:
+                continue  # a field newer than the log: its default
             v = d[name]
             if size is not None:
                 v = [math.nan if x is None else x for x in v]
@@ -249,6 +252,8 @@ class ServerTiming(Message):
     compute_us: float
     overruns: int
     log_dropped: int  # records the loop could not hand to the writer (queue full)
+    start_ns: int = 0  # CLOCK_MONOTONIC at tick start, when the newest input sample was taken, ns
+    sync_ns: int = 0  # CLOCK_MONOTONIC when this tick's RPDOs + SYNC had been sent, ns
 
 
 @dataclass

@@ -532,6 +532,8 @@ class Server:
                         compute * 1e6,
                         self.overruns,
                         self.writer.dropped,
+                        round(start * 1e9),
+                        round(self.last_send_t * 1e9),
                     )
                 )
                 self.writer.put(msgs, time.time_ns())

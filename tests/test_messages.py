@@ -61,3 +61,14 @@ def test_non_finite_numbers_become_null() -> None:
     data = json.loads(msg.encode())
     assert data["lateness_us"] is None and data["compute_us"] is None
     assert math.isnan(ServerTiming.decode(msg.encode()).lateness_us)
+
+
+def test_decode_fills_a_field_newer_than_the_log_with_its_default() -> None:
+    """A log written before ``start_ns``/``sync_ns`` existed still decodes."""
+    from mcserver.messages import ServerTiming
+
+    old = b'{"tick":3,"lateness_us":1.5,"compute_us":2.0,"overruns":0,"log_dropped":0}'
+    msg = ServerTiming.decode(old)
+    assert (msg.tick, msg.start_ns, msg.sync_ns) == (3, 0, 0)
+    with pytest.raises(KeyError):
+        ServerTiming.decode(b'{"tick":3}')  # a field without a default is still required
