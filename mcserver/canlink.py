@@ -60,6 +60,12 @@ from .errors import McServerError
 Arr = NDArray[np.float64]
 
 
+# The bits the per-tick collect tests, as plain ints: an IntFlag ``&`` costs microseconds.
+_SW_FOLLOWING_ERROR = int(Statusword.FOLLOWING_ERROR)
+_EF_FOLLOWING_ERROR = int(ErrorFlags.FOLLOWING_ERROR)
+_EF_STROKE_LIMIT = int(ErrorFlags.STROKE_LIMIT)
+
+
 class LinkError(McServerError):
     """The CAN link cannot be opened or brought up."""
 
@@ -217,9 +223,9 @@ class CanLink:
             lengths[i] = float(self.retracted[i]) + um_to_metres(t.actual_um)
             if self.states[i] == DriveState.FAULT:
                 faults.append(self._name(node) + ": drive in FAULT")
-            if t.statusword & Statusword.FOLLOWING_ERROR or t.error_flags & ErrorFlags.FOLLOWING_ERROR:
+            if t.statusword & _SW_FOLLOWING_ERROR or t.error_flags & _EF_FOLLOWING_ERROR:
                 faults.append(self._name(node) + ": following error")
-            if t.error_flags & ErrorFlags.STROKE_LIMIT:
+            if t.error_flags & _EF_STROKE_LIMIT:
                 faults.append(self._name(node) + ": target outside the stroke")
         timeout = self.cfg.heartbeat_timeout_ms / 1000.0
         for node in self.nodes:

@@ -71,7 +71,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         config = Path(tmp) / "bench.toml"
         text = (ROOT / "config" / "link-miles.toml").read_text()
-        config.write_text(text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} "))
+        assert "realtime_priority = 0 " in text and "rate_hz = 60.0 " in text, "link-miles.toml changed"
+        text = text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} ")
+        config.write_text(text.replace("rate_hz = 60.0 ", f"rate_hz = {args.rate!r} "))
         server = subprocess.Popen(
             [py, "-m", "mcserver", "run", "--config", str(config), "--sim-rig", "--engage",
              "--zenoh-listen", ep, "--log-dir", tmp, "--duration", f"{args.duration + 8:g}"],
