@@ -43,6 +43,46 @@ print(json.dumps(late))
 """
 
 
+BUSY = r"""
+import sys, time
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    pass
+"""
+
+
+def _rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return -1
+
+
+def _sample_rss(pid: int, until: subprocess.Popen[str], every: float) -> dict[str, object]:
+    """The server's resident set every ``every`` s while ``until`` runs: first, last, max and
+    the growth per hour fitted over the second half (after warm-up)."""
+    t0 = time.monotonic()
+    samples: list[tuple[float, int]] = []
+    while until.poll() is None:
+        try:
+            samples.append((time.monotonic() - t0, _rss_kib(pid)))
+        except OSError:
+            break
+        time.sleep(min(every, 1.0) if len(samples) < 3 else every)
+    if len(samples) < 2:
+        return {"samples": samples}
+    half = samples[len(samples) // 2 :]
+    t, kib = np.array([x[0] for x in half]), np.array([x[1] for x in half], dtype=float)
+    slope = float(np.polyfit(t, kib, 1)[0] * 3600.0) if len(half) >= 2 and np.ptp(t) > 0 else 0.0
+    return {
+        "first": samples[0][1],
+        "last": samples[-1][1],
+        "max": max(x[1] for x in samples),
+        "growth_kib_per_hour_second_half": slope,
+        "samples": samples,
+    }
+
+
 def pct(a: np.ndarray) -> dict[str, float]:
     """Median, p99, p99.9 and max."""
     return {
@@ -65,6 +105,10 @@ def main() -> int:
         metavar="PRIO",
         help="run the server's loop thread at SCHED_FIFO priority PRIO (needs root/CAP_SYS_NICE)",
     )
+    ap.add_argument("--load", action="store_true", help="run a busy loop beside it, loading the other core")
+    ap.add_argument(
+        "--rss-every", type=float, default=30.0, metavar="S", help="sample the server's resident memory every S s"
+    )
     args = ap.parse_args()
     py = sys.executable
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -86,10 +130,15 @@ def main() -> int:
             stdout=subprocess.DEVNULL,
         )  # fmt: skip
         time.sleep(6.0)
-        bare = subprocess.run(
-            [py, "-c", BARE, str(args.rate), str(args.duration)],
-            capture_output=True, text=True, timeout=args.duration + 120,
-        )  # fmt: skip
+        load = None
+        if args.load:  # a busy loop competing for the CPUs, bounded like the rest
+            load = subprocess.Popen([py, "-c", BUSY, f"{args.duration + 10:g}"])
+        bare = subprocess.Popen([py, "-c", BARE, str(args.rate), str(args.duration)], stdout=subprocess.PIPE, text=True)
+        rss = _sample_rss(server.pid, bare, args.rss_every)
+        bare_out, _ = bare.communicate(timeout=120)
+        if load is not None:
+            load.kill()
+            load.wait()
         out, _ = server.communicate(timeout=300)
         pub.wait(timeout=60)
         log = next(Path(tmp).glob("*.mcap"))
@@ -98,7 +147,7 @@ def main() -> int:
     lateness = np.array([t["lateness_us"] for t in timing])
     compute = np.array([t["compute_us"] for t in timing])
     cue = [m["status"] == "ok" for m in run.topics["/platform/command"]]
-    bare_late = np.array(json.loads(bare.stdout))
+    bare_late = np.array(json.loads(bare_out))
     res = {
         "command": " ".join(sys.argv),
         "duration_s": args.duration,
@@ -112,6 +161,9 @@ def main() -> int:
         "bare_loop_lateness_us": pct(bare_late),
         "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
         "server_realtime_priority": args.realtime,
+        "other_core_loaded": bool(args.load),
+        "server_rss_kib": rss,
+        "log_records_dropped": int(timing[-1]["log_dropped"]),
         "lateness_p99_ratio_server_to_bare": float(np.percentile(lateness, 99) / np.percentile(bare_late, 99)),
         "server_states": [f"{m['state']}: {m['reason']}" for m in run.topics.get("/server/state", [])],
         "server_exit": server.returncode,
