@@ -5,6 +5,7 @@ quantisation, optional noise and latency, heartbeat, EMCY on faults, injectable 
 
 from __future__ import annotations
 
+import math
 import random
 from collections import deque
 
@@ -169,12 +170,11 @@ class SimDrive:
             out.append(Emcy(self.node, EMCY_INTERNAL, 0x01, int(ErrorFlags.INTERNAL)))
         # Motion.
         if self.state == DriveState.OPERATION_ENABLED:
-            goal = self.target_length
+            self._move(self.target_length, t)
         elif self.state == DriveState.QUICK_STOP_ACTIVE:
-            goal = self._quick_stop_goal()
+            self._quick_stop()
         else:
-            goal = self.length  # brake: hold
-        self._move(goal, t)
+            self._move(self.length, t)  # brake: hold
         if self.state == DriveState.QUICK_STOP_ACTIVE and abs(self.velocity) < 1e-4:
             self.state = DriveState.SWITCH_ON_DISABLED
         # Following error → fault (CiA 402 fault reaction), with EMCY.
@@ -192,10 +192,16 @@ class SimDrive:
         out.append(self._tpdo(t, following))
         return out
 
-    def _quick_stop_goal(self) -> float:
+    def _quick_stop(self) -> None:
+        """CiA 402 quick stop: decelerate at ``rig.quick_stop_decel`` to rest, the target
+        ignored, never past the ends of the stroke (where a real leg meets its end stop)."""
         v = self.velocity
-        d = v * abs(v) / (2.0 * self.rig.quick_stop_decel)
-        return self.length + d
+        dv = self.rig.quick_stop_decel * self.dt
+        v_next = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
+        x = self.length + 0.5 * (v + v_next) * self.dt
+        end = min(max(x, self.retracted), self.retracted + self.stroke)
+        self.velocity = v_next if end == x else 0.0  # at an end stop the leg stops
+        self.servo.lengths = np.array([end])
 
     def _move(self, goal: float, t: float) -> None:
         before = self.length

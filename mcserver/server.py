@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType
@@ -128,6 +129,8 @@ class Server:
         self.cfg = cfg
         self.opts = opts
         self.dt = cfg.loop.dt
+        #: The time the tick logic reads (s): the loop's monotonic clock; a test may step it.
+        self.clock: Callable[[], float] = time.monotonic
         self.core = MotionCore(cfg)
         self.neutral = self.core.neutral_lengths
         self.park = park_lengths(self.core)
@@ -138,12 +141,12 @@ class Server:
         self.descent = LegSmoother(cfg.smoother, self.dt, lo, hi)  # fault descent
         self.state = State.STARTING
         self.reason = "bring-up"
-        self.bringup_t0 = time.monotonic()
+        self.bringup_t0 = self.clock()
         self.quick_stopping = False
         self.gain = 0.0
         self._gain_lin = 0.0  # the fade before its smoothstep, 0..1
         self.missing_count = np.zeros(6, dtype=int)  # ticks in a row without each drive's TPDO
-        self.last_send_t = time.monotonic()
+        self.last_send_t = self.clock()
         self.parking_phase = 0
         self.exit_requested = ""
         self.engage_on_park = opts.engage
@@ -156,6 +159,8 @@ class Server:
         self.rejected = 0
         self.reading: LinkReading | None = None
         self.command_lengths = np.full(6, math.nan)
+        #: Velocity and acceleration (m/s, m/s²) of the command last sent, beside its lengths.
+        self.command_rates: tuple[Arr, Arr] = (np.zeros(6), np.zeros(6))
         self.started = time.monotonic()
         self.notifier = Notifier()
         self._console: queue.Queue[tuple[str, bool] | None] = queue.Queue(maxsize=256)
@@ -215,7 +220,7 @@ class Server:
         else:
             self.say(f"{state.value}: {reason}")
         if state == State.STARTING:
-            self.bringup_t0 = time.monotonic()
+            self.bringup_t0 = self.clock()
         self.state = state
         self.reason = reason
         self.writer.put([ServerState(state.value, reason)], time.time_ns())
@@ -244,19 +249,18 @@ class Server:
         if self.state in (State.FAULT, State.ESTOP):
             return
         if self._trustworthy(r, record) and self.state != State.STARTING:
-            start = self.command_lengths if np.all(np.isfinite(self.command_lengths)) else r.lengths
-            sm = self._active_smoother()
-            self.descent.reset_state(start, sm.velocity, sm.acceleration)
+            # Start from the state last sent: the cueing smoother may already have advanced a
+            # tick further in this one, and its newer velocity with the older position is a
+            # jerk the limits do not allow (found by the fault campaign).
+            if np.all(np.isfinite(self.command_lengths)):
+                self.descent.reset_state(self.command_lengths, *self.command_rates)
+            else:
+                self.descent.reset_state(r.lengths, np.zeros(6), np.zeros(6))
             self.quick_stopping = False
             self._transition(State.FAULT, f"{reason}; controlled descent to park")
         else:
             self.quick_stopping = True
             self._transition(State.FAULT, f"{reason}; quick stop (feedback not trustworthy)")
-
-    def _active_smoother(self) -> LegSmoother:
-        if self.state in (State.ENGAGED,) or (self.state == State.PARKING and self.parking_phase == 0):
-            return self.core.smoother
-        return self.mover
 
     def request_exit(self, why: str) -> None:
         """Park (if moving) and exit: SIGTERM, SIGINT, --duration."""
@@ -318,7 +322,7 @@ class Server:
         # The drives answer within the tick after SYNC; when this loop itself came back late
         # and collects sooner than half a period after its last SYNC, a missing answer is not
         # the drive's fault and is not counted (it is still bridged with the last value).
-        window = time.monotonic() - self.last_send_t
+        window = self.clock() - self.last_send_t
         counted = missing if window >= 0.5 * self.dt else np.zeros(6, dtype=bool)
         self.missing_count = np.where(missing, self.missing_count + counted, 0)
         if not missing.any() or np.any(self.missing_count >= self.cfg.can.missing_tpdo_ticks):
@@ -347,6 +351,11 @@ class Server:
         self.reading = r
         measured = r.lengths if np.all(np.isfinite(r.lengths)) else None
         stale = (now - self.last_valid_t) * 1000.0 > self.cfg.server.stale_after_ms
+        last_seq = self.core.last_seq
+        if sample is not None and stale and last_seq is not None and sample.seq <= last_seq:
+            # A publisher that restarted counts from 1 again: after a silence, a new stream.
+            self.say(f"input: a new stream (seq {sample.seq} after {last_seq} and a silence)")
+            self.core.last_seq = None
         cueing = self.state == State.ENGAGED or (self.state == State.PARKING and self.parking_phase == 0)
         want = 1.0 if (self.state == State.ENGAGED and not stale) else 0.0
         gain = self._update_gain(now, want) if cueing else 0.0
@@ -364,13 +373,16 @@ class Server:
             self.rejected += 1
         lengths, word, status = self._commands(r, record)
         problems = self.link.send(lengths, word)
-        self.last_send_t = time.monotonic()
+        self.last_send_t = self.clock()
         if problems and self.state not in (State.FAULT, State.ESTOP, State.STARTING):
             self._fault(problems[0], r, record)
         self.command_lengths = np.asarray(lengths, dtype=float)
         msgs = record.messages()
         if not cueing:  # the command is the mover's (or a hold), not the step's
             msgs[3] = self._mover_command(lengths, status)
+        sent = msgs[3]
+        if isinstance(sent, PlatformCommand):
+            self.command_rates = (np.asarray(sent.velocity, dtype=float), np.asarray(sent.acceleration, dtype=float))
         if sample is None and not parse_reason:
             msgs = msgs[1:]  # log /aircraft/input only when a sample arrived
         return msgs
@@ -385,7 +397,7 @@ class Server:
                 self._transition(State.PARKED, "drives in operation enabled; holding")
                 self.notifier.ready(f"PARKED, platform {self.cfg.server.platform}")
                 return self.mover.position, CW_ENABLE_OPERATION, "parked"
-            elif time.monotonic() - self.bringup_t0 > self.cfg.can.bring_up_timeout_s:
+            elif self.clock() - self.bringup_t0 > self.cfg.can.bring_up_timeout_s:
                 missing = "; ".join(r.faults[:2]) or "drives not in operation enabled"
                 self.quick_stopping = True
                 self._transition(State.FAULT, f"bring-up timed out: {missing}")
@@ -471,7 +483,7 @@ class Server:
             "pose": [round(float(x), 6) for x in fb_pose],
             "overruns": self.overruns,
             "rejected_samples": self.rejected,
-            "input_stale": (time.monotonic() - self.last_valid_t) * 1000 > self.cfg.server.stale_after_ms,
+            "input_stale": (self.clock() - self.last_valid_t) * 1000 > self.cfg.server.stale_after_ms,
             "cue_gain": round(self.gain, 4),
             "log": str(self.log_path),
             "log_dropped": self.writer.dropped,
