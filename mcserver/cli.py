@@ -51,6 +51,8 @@ def _server_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
         server.update(zenoh_listen=args.zenoh_listen, zenoh_connect="")
     if args.zenoh_connect is not None:
         server.update(zenoh_connect=args.zenoh_connect, zenoh_listen="")
+    if args.zenoh_config is not None:
+        server["zenoh_config"] = args.zenoh_config
     can: dict[str, object] = {}
     if args.can_interface:
         can["interface"] = args.can_interface
@@ -163,6 +165,12 @@ def _add_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="listen on this Zenoh endpoint (default tcp/127.0.0.1:7447)",
     )
     z.add_argument("--zenoh-connect", metavar="EP", help="connect to this Zenoh router/peer instead")
+    run.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="a Zenoh JSON5 config for access control (user/password) or TLS; see "
+        "config/zenoh-auth.json5 (endpoints and scouting stay as set here)",
+    )
     run.add_argument("--can-interface", choices=("socketcan", "virtual"), help="python-can interface")
     run.add_argument("--can-channel", metavar="CH", help="CAN channel (can0, vcan0, ...)")
     run.add_argument("--sim-rig", action="store_true", help="simulated drives in-process on a virtual bus")

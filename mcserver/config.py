@@ -271,6 +271,13 @@ class ServerConfig:
         metadata={"doc": "Zenoh endpoint to listen on ('' for none); never multicast"},
     )
     zenoh_connect: str = field(default="", metadata={"doc": "Zenoh endpoint to connect to ('' for none)"})
+    zenoh_config: str = field(
+        default="",
+        metadata={
+            "doc": "a Zenoh JSON5 config file merged under these settings: access control "
+            "(transport/auth/usrpwd) or TLS; endpoints and scouting stay as set here"
+        },
+    )
     stale_after_ms: float = field(
         default=100.0, metadata=_rng(1.0, 60_000.0, doc="no valid sample this long: fade out")
     )

@@ -50,10 +50,11 @@ def publish_samples(
     speed: float = 1.0,
     start_delay: float = 0.5,
     record: str | None = None,
+    zenoh_config: str = "",
 ) -> int:
     """Publish samples (one every ``dt`` s of flight time) at ``speed`` × real time; optionally
     record them to a profile CSV. Returns the number sent."""
-    session = open_session(listen, connect)
+    session = open_session(listen, connect, zenoh_config)
     pub = session.declare_publisher(f"motion/{platform}/aircraft")
     writer = None
     fh = None
@@ -110,6 +111,7 @@ def publish(
     loop: bool = False,
     start_delay: float = 0.5,
     record: str | None = None,
+    zenoh_config: str = "",
 ) -> int:
     """Publish a profile in real time; returns the number of samples sent."""
     dt = 1.0 / rate_hz
@@ -121,6 +123,7 @@ def publish(
         platform=platform,
         start_delay=start_delay,
         record=record,
+        zenoh_config=zenoh_config,
     )
 
 
@@ -144,6 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--record", metavar="CSV", help="also write what is published as a profile CSV")
     ap.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint of the server")
     ap.add_argument("--listen", default="", metavar="EP", help="or listen here for the server to connect")
+    ap.add_argument(
+        "--zenoh-config", default="", metavar="FILE", help="Zenoh JSON5 config with credentials (user/password, TLS)"
+    )
     ap.add_argument("--platform", default="sim", help="platform id (default: sim)")
     ap.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="samples per second (default 100)")
     ap.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
@@ -169,6 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n = publish_samples(
                 samples, 1.0 / args.rate, listen=args.listen, connect=connect,
                 platform=args.platform, speed=args.speed, start_delay=args.delay, record=args.record,
+                zenoh_config=args.zenoh_config,
             )  # fmt: skip
         else:
             profile = resolve(args.profile, args.input, 1.0 / args.rate, None)
@@ -176,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n = publish(
                 profile, listen=args.listen, connect=connect, platform=args.platform,
                 rate_hz=args.rate, duration=args.duration, loop=args.loop, start_delay=args.delay,
-                record=args.record,
+                record=args.record, zenoh_config=args.zenoh_config,
             )  # fmt: skip
     except McServerError as e:
         print(f"publisher: error: {e}", file=sys.stderr)

@@ -167,7 +167,7 @@ class Server:
         self._console_thread = threading.Thread(target=self._console_writer, name="console", daemon=True)
         self._console_thread.start()
         # I/O: Zenoh, CAN (and the in-process rig), the log.
-        self.session = open_session(s.zenoh_listen, s.zenoh_connect)
+        self.session = open_session(s.zenoh_listen, s.zenoh_connect, s.zenoh_config)
         self.zio = ZenohIO(self.session, s.platform)
         self.rig = None
         if opts.sim_rig:

@@ -28,10 +28,32 @@ class ZenohError(McServerError):
     """A Zenoh session cannot be opened."""
 
 
-def zenoh_config(listen: str = "", connect: str = "") -> zenoh.Config:
-    """A peer config with multicast scouting off and only the given endpoints."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+#: How long a connecting (client) session waits for its router or peer at start, s.
+CONNECT_TIMEOUT_S = 10.0
+
+
+def zenoh_config(listen: str = "", connect: str = "", config_file: str = "") -> zenoh.Config:
+    """A session config with multicast scouting off and only the given endpoints: a peer that
+    listens, or a client when it only connects.
+
+    ``config_file``: a Zenoh JSON5 config read first (for access control — ``transport/auth/
+    usrpwd`` — or TLS); whatever it says, this then sets the mode, the endpoints and scouting, so
+    no file can make the server scout or bind where it was not told."""
+    if config_file:
+        try:
+            conf = zenoh.Config.from_file(config_file)
+        except Exception as e:  # zenoh raises ZError for unreadable or invalid files
+            why = str(e).strip().splitlines()[0].split(" at /")[0]  # drop zenoh's source location
+            raise ZenohError(f"zenoh_config (={config_file}) cannot be used: {why}") from e
+    else:
+        conf = zenoh.Config()
+    # Only connecting (to the facility's router, or to a listening peer): a client, whose
+    # traffic the other side routes and which reconnects by itself when that side restarts. A
+    # peer connected to a router reaches other peers only by gossip, which stays off here.
+    client = bool(connect and not listen)
+    conf.insert_json5("mode", '"client"' if client else '"peer"')
+    if client:  # wait for the other side to come up (it retries meanwhile), then give up
+        conf.insert_json5("connect/timeout_ms", str(round(CONNECT_TIMEOUT_S * 1000)))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
@@ -40,13 +62,17 @@ def zenoh_config(listen: str = "", connect: str = "") -> zenoh.Config:
     return conf
 
 
-def open_session(listen: str = "", connect: str = "") -> zenoh.Session:
+def open_session(listen: str = "", connect: str = "", config_file: str = "") -> zenoh.Session:
     """Open a session; a one-line :class:`ZenohError` if the endpoint is taken or bad."""
+    conf = zenoh_config(listen, connect, config_file)
     try:
-        return zenoh.open(zenoh_config(listen, connect))
+        return zenoh.open(conf)
     except Exception as e:  # zenoh raises ZError for busy ports and bad locators
         where = listen or connect or "no endpoint"
-        raise ZenohError(f"cannot open Zenoh session on {where}: {str(e).strip().splitlines()[0]}") from e
+        why = str(e).strip().splitlines()[0].split(" at /")[0]
+        if connect and not listen:
+            why += f" (none answered within {CONNECT_TIMEOUT_S:g} s)"
+        raise ZenohError(f"cannot open Zenoh session on {where}: {why}") from e
 
 
 @dataclass

@@ -115,8 +115,11 @@ class ServerProcess:
         self.session.close()
 
 
-def start_server(log_dir: Path, *extra: str, platform: str = "t", env: dict[str, str] | None = None) -> ServerProcess:
-    """`mcserver run --sim-rig` on a free loopback port, with a client session."""
+def start_server(
+    log_dir: Path, *extra: str, platform: str = "t", env: dict[str, str] | None = None, client_config: str = ""
+) -> ServerProcess:
+    """`mcserver run --sim-rig` on a free loopback port, with a client session (its Zenoh
+    config file, for credentials, in ``client_config``)."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     cmd = [
@@ -131,7 +134,7 @@ def start_server(log_dir: Path, *extra: str, platform: str = "t", env: dict[str,
         env=dict(os.environ, **(env or {})),
     )
     time.sleep(0.3)
-    session = open_session("", endpoint)
+    session = open_session("", endpoint, client_config)
     sp = ServerProcess(proc, endpoint, log_dir, platform, session)
     sp.status_sub = session.declare_subscriber(f"motion/{platform}/status", zenoh.handlers.RingChannel(1))
     return sp

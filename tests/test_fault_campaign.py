@@ -12,6 +12,7 @@ from the stroke check.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -215,7 +216,7 @@ def test_a_quick_stop_brakes_on_the_drive_ramp_and_never_leaves_the_stroke() -> 
             d._quick_stop()
             speeds.append(abs(d.velocity))
             assert cfg.platform.leg_min - 1e-12 <= d.length <= cfg.platform.leg_max + 1e-12
-        assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))  # never faster
+        assert all(b <= a + 1e-12 for a, b in itertools.pairwise(speeds))  # never faster
         assert speeds[-1] == 0.0
         if start + v0 * v0 / (2 * cfg.rig.quick_stop_decel) < cfg.platform.leg_max:
             travelled = abs(d.length - start)

@@ -203,6 +203,11 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
         b'{"seq": "x", "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0]}',
         sample(10, [5.0, 0.0, 0.0]),  # seq went backwards
         b'{"seq": 53, "t": 0.5, "accel": [1, 0, 0], "alpha": [0, 0, 0], "pad": "' + b"x" * 10000 + b'"}',
+        b'{"seq": 54, "t": 0.5, "accel": [1, 0, 0]}',  # a missing field
+        b'{"seq": 55, "t": 0.5, "accel": [Infinity, 0, 0], "alpha": [0, 0, 0]}',
+        b'{"seq": 56, "t": 0.5, "accel": "fast", "alpha": [0, 0, 0]}',  # a wrong type
+        b"[1, 2, 3]",  # not an object
+        sample(39, [5.0, 0.0, 0.0]),  # seq repeating the last good one
     ]
     for b in bad:
         for _ in range(3):
@@ -222,6 +227,10 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
         "'seq' must be an integer",
         "not after",
         "exceeds 4096",
+        "missing field 'alpha'",
+        "must be a list of 3",
+        "must be a JSON object",
+        "seq 39 is not after 39",
     ):
         assert needle in reasons, (needle, reasons)
     cmds = [m for m in run.topics["/platform/command"] if m["status"] == "ok"]

@@ -1,0 +1,251 @@
+"""Reliability campaign against `mcserver run` as a process (issue #6): publishers that flood or
+restart, a Zenoh router that restarts, access control, a log disk that fills up. In every case
+the commands stay inside the stroke and the log reads back."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from mcserver.config import default_config
+from mcserver.demo import free_port
+from mcserver.mcaplog import read_run
+from mcserver.zenoh_io import ZenohError, open_session
+
+from .serverkit import ServerProcess, sample, start_server
+
+CFG = default_config()
+
+
+def _lengths_in_stroke(run) -> np.ndarray:  # type: ignore[no-untyped-def]
+    L = np.array([m["lengths"] for m in run.topics["/platform/command"]], dtype=float)
+    assert np.all(np.isfinite(L))
+    assert L.min() >= CFG.platform.leg_min and L.max() <= CFG.platform.leg_max
+    return L
+
+
+def test_a_restarted_publisher_counting_from_one_again_is_taken_back(tmp_path: Path) -> None:
+    """A flight model that restarts numbers its samples from 1 again; after the silence the
+    server takes the new stream (it does not reject it forever as 'seq going backwards')."""
+    sp = start_server(tmp_path, "--engage")
+    try:
+        sp.wait_state("ENGAGED", timeout=25)
+        first = sp.publisher("--profile", "demo", "--rate", "100", "--duration", "2", "--delay", "0.3")
+        first.wait(timeout=30)
+        time.sleep(1.0)  # stale: the cue fades
+        second = sp.publisher("--profile", "demo", "--rate", "100", "--duration", "2", "--delay", "0.3")
+        second.wait(timeout=30)
+        time.sleep(0.3)
+        st = sp.status()
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+    run = read_run(sp.log_path())
+    seqs = [(m["seq"], m["valid"]) for m in run.topics["/aircraft/input"]]
+    restart = next(i for i in range(1, len(seqs)) if seqs[i][0] < seqs[i - 1][0])
+    after = seqs[restart:]
+    assert sum(v for _, v in after) > 100, "the restarted stream was not taken"
+    assert all(v for _, v in after[:50])
+    assert any("a new stream" in line for line in sp.lines)
+    assert st is None or st["state"] == "ENGAGED"
+    _lengths_in_stroke(run)
+
+
+def test_a_flood_of_samples_at_several_khz_is_taken_newest_first(tmp_path: Path) -> None:
+    sp = start_server(tmp_path, "--engage")
+    try:
+        sp.wait_state("ENGAGED", timeout=25)
+        pub = sp.publisher("--profile", "demo", "--rate", "4000", "--duration", "3", "--delay", "0.3")
+        pub.wait(timeout=40)
+        st = sp.wait_state("ENGAGED", timeout=5)
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+    run = read_run(sp.log_path())
+    used = [m for m in run.topics["/aircraft/input"] if m["seq"] > 0]
+    assert len(used) > 100 and all(m["valid"] for m in used)
+    jumps = np.diff([m["seq"] for m in used])
+    assert np.median(jumps) > 20  # one sample per tick, the newest: about 4000/60 apart
+    assert st["rejected_samples"] == 0
+    timing = run.topics["/server/timing"]
+    assert timing[-1]["log_dropped"] == 0
+    _lengths_in_stroke(run)
+
+
+ROUTER = r"""
+import sys, time
+sys.path.insert(0, sys.argv[2])
+import zenoh
+from mcserver.zenoh_io import zenoh_config
+conf = zenoh_config(listen=sys.argv[1])
+conf.insert_json5("mode", '"router"')
+session = zenoh.open(conf)
+print("router up", flush=True)
+time.sleep(float(sys.argv[3]))
+"""
+
+
+def _router(endpoint: str, seconds: float = 120.0) -> subprocess.Popen[str]:
+    root = str(Path(__file__).resolve().parent.parent)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", ROUTER, endpoint, root, str(seconds)], stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "router up"
+    return proc
+
+
+def _command_until_ok(session: zenoh.Session, cmd: str, timeout: float) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for r in session.get("motion/r/command", payload=json.dumps({"cmd": cmd}), timeout=1.0):
+            if r.ok is not None:
+                return dict(json.loads(r.ok.payload.to_bytes()))
+        time.sleep(0.2)
+    raise AssertionError(f"no reply to {cmd!r} within {timeout} s")
+
+
+def _wait_status(sub: zenoh.Subscriber, state: str, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        s = sub.try_recv()
+        if s is not None and json.loads(s.payload.to_bytes())["state"] == state:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_the_server_rides_out_a_zenoh_router_restart(tmp_path: Path) -> None:
+    """Server and facility both reach each other through a router; the router goes away and
+    comes back on the same endpoint: commands and input work again, and the server never left
+    its state or its loop."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    router = _router(ep)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mcserver", "run", "--sim-rig", "--zenoh-connect", ep, "--platform", "r",
+         "--log-dir", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    client = open_session("", ep)
+    try:
+        status = client.declare_subscriber("motion/r/status", zenoh.handlers.RingChannel(1))
+        pub = client.declare_publisher("motion/r/aircraft")
+        assert _command_until_ok(client, "engage", 20)["ok"] is True
+        assert _wait_status(status, "ENGAGED", 25)
+        router.kill()
+        router.wait()
+        time.sleep(2.0)  # the server is on its own: no input, no facility
+        router = _router(ep)
+        assert _wait_status(status, "ENGAGED", 30)  # status flows again: the sessions reconnected
+        for i in range(1, 100):
+            pub.put(sample(i, [0.5, 0.0, 0.0]))
+            time.sleep(0.01)
+        r = _command_until_ok(client, "park", 10)
+        assert r["ok"] is True, r
+        assert _wait_status(status, "PARKED", 30)
+    finally:
+        client.close()
+        server.terminate()
+        out, _ = server.communicate(timeout=60)
+        router.kill()
+        router.wait()
+    assert server.returncode == 0, out[-2000:]
+    run = read_run(next(tmp_path.glob("*.mcap")))
+    states = [m["state"] for m in run.topics["/server/state"]]
+    assert "FAULT" not in states and "ENGAGED" in states
+    assert any(m["valid"] and m["seq"] > 0 for m in run.topics.get("/aircraft/input", []))  # input after the restart
+    _lengths_in_stroke(run)
+
+
+def _auth_files(tmp: Path) -> tuple[Path, Path, Path]:
+    users = tmp / "users.txt"
+    users.write_text("facility:f-secret\nflightmodel:fm-secret\n")
+    server = tmp / "server.json5"
+    usrpwd = {"user": "mcserver", "password": "s", "dictionary_file": str(users)}
+    server.write_text(json.dumps({"transport": {"auth": {"usrpwd": usrpwd}}}))
+    good = tmp / "facility.json5"
+    good.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": "facility", "password": "f-secret"}}}}))
+    bad = tmp / "intruder.json5"
+    bad.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": "facility", "password": "guess"}}}}))
+    return server, good, bad
+
+
+def test_access_control_shuts_out_an_unauthorised_session(tmp_path: Path) -> None:
+    """Under config/zenoh-auth.json5-style user/password auth, a session without credentials
+    or with wrong ones can neither command the platform nor feed it input; the right ones can."""
+    server_conf, good, bad = _auth_files(tmp_path)
+    sp = start_server(tmp_path / "log", "--zenoh-config", str(server_conf), platform="t", client_config=str(good))
+    try:
+        for conf in ("", str(bad)):
+            with pytest.raises(ZenohError, match="Unable to connect"):
+                open_session("", sp.endpoint, conf)  # no link at all
+        time.sleep(0.5)
+        answer = sp.command("park")  # the authorised facility is answered
+        assert answer["state"] in ("PARKED", "STARTING") and "engage" not in answer["reason"]
+        assert sp.wait_state("PARKED", timeout=15)["state"] == "PARKED"  # nobody engaged it
+        assert sp.stop() == 0
+    finally:
+        sp.close()
+    run = read_run(sp.log_path())
+    assert "/aircraft/input" not in run.topics  # no sample ever reached the loop
+    assert all(m["state"] != "ENGAGING" for m in run.topics["/server/state"])
+
+
+def _can_mount_tmpfs() -> bool:
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run(
+        ["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k none /mnt && umount /mnt"],
+        capture_output=True,
+    )
+    return probe.returncode == 0
+
+
+@pytest.mark.skipif(not _can_mount_tmpfs(), reason="needs user namespaces (unshare -rm) to mount a tiny tmpfs")
+def test_a_full_log_disk_degrades_logging_loudly_but_motion_goes_on(tmp_path: Path) -> None:
+    """The log directory is a 160 KiB tmpfs (in a mount namespace of the server's own): it fills
+    within seconds of cueing. The server says so, keeps cueing, parks on SIGTERM and exits 0; the
+    log up to the full disk reads back (copied out of the namespace after the server exits)."""
+    out_dir = tmp_path / "copied"
+    out_dir.mkdir()
+    mnt = tmp_path / "full"
+    mnt.mkdir()
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    script = (
+        f"mount -t tmpfs -o size=160k none {mnt} && "
+        f"{sys.executable} -m mcserver run --sim-rig --engage --zenoh-listen {ep} --platform t "
+        f"--log-dir {mnt} --duration 14; rc=$?; cp {mnt}/*.mcap {out_dir}/; exit $rc"
+    )
+    proc = subprocess.Popen(
+        ["unshare", "-rm", "sh", "-c", script], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    time.sleep(0.5)
+    sp = ServerProcess(proc, ep, out_dir, "t", open_session("", ep))
+    sp.status_sub = sp.session.declare_subscriber("motion/t/status", zenoh.handlers.RingChannel(1))
+    try:
+        sp.wait_state("ENGAGED", timeout=25)
+        pub = sp.publisher("--profile", "demo", "--rate", "100", "--duration", "6", "--delay", "0.1")
+        end = time.monotonic() + 20
+        st = sp.status()
+        while time.monotonic() < end and not (st and st["log_error"]):
+            time.sleep(0.1)
+            st = sp.status() or st
+        pub.wait(timeout=30)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        sp.session.close()
+        if proc.poll() is None:
+            proc.kill()
+    out = proc.stdout.read() if proc.stdout else ""
+    assert "LOGGING DEGRADED" in out, out[-3000:]
+    assert st is not None and st["state"] == "ENGAGED" and st["log_error"]
+    run = read_run(next(out_dir.glob("*.mcap")))
+    assert len(run.topics["/platform/command"]) > 100  # what fitted is readable
+    _lengths_in_stroke(run)
