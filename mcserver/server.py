@@ -48,6 +48,10 @@ from .zenoh_io import Command, ZenohIO, open_session
 Arr = NDArray[np.float64]
 
 
+#: Samples in a row, counting up after a silence, that make a restarted publisher a new stream.
+NEW_STREAM_SAMPLES = 3
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """Command-line choices of ``mcserver run``."""
@@ -156,6 +160,7 @@ class Server:
         self.last_valid_t = -math.inf
         self.sample_seen_t = 0.0
         self.sample_seq: int | None = None
+        self._new_stream: tuple[int, int] | None = None  # (last seq, count) of a restarted stream
         self.rejected = 0
         self.reading: LinkReading | None = None
         self.command_lengths = np.full(6, math.nan)
@@ -333,6 +338,21 @@ class Server:
         faults = [f for f in r.faults if not ("no TPDO" in f and any(x in f for x in late))]
         return LinkReading(self.link.lengths.copy(), r.states, r.statuswords, faults, r.frames)
 
+    def _maybe_new_stream(self, seq: int) -> None:
+        """A publisher that restarted counts from 1 again. After a silence (input stale),
+        ``NEW_STREAM_SAMPLES`` samples in a row counting up from below the last good ``seq`` are
+        a new stream and are taken; a lone old or repeated sample never is."""
+        last = self.core.last_seq
+        if last is None or seq > last:
+            self._new_stream = None
+            return
+        run = self._new_stream
+        self._new_stream = (seq, run[1] + 1) if run is not None and seq > run[0] else (seq, 1)
+        if self._new_stream[1] >= NEW_STREAM_SAMPLES:
+            self.say(f"input: a new stream (seq {seq} after {last} and a silence)")
+            self.core.last_seq = None
+            self._new_stream = None
+
     def _update_gain(self, now: float, target: float) -> float:
         step = self.dt / self.cfg.server.fade_s
         lin = self._gain_lin
@@ -351,11 +371,8 @@ class Server:
         self.reading = r
         measured = r.lengths if np.all(np.isfinite(r.lengths)) else None
         stale = (now - self.last_valid_t) * 1000.0 > self.cfg.server.stale_after_ms
-        last_seq = self.core.last_seq
-        if sample is not None and stale and last_seq is not None and sample.seq <= last_seq:
-            # A publisher that restarted counts from 1 again: after a silence, a new stream.
-            self.say(f"input: a new stream (seq {sample.seq} after {last_seq} and a silence)")
-            self.core.last_seq = None
+        if sample is not None and stale:
+            self._maybe_new_stream(sample.seq)
         cueing = self.state == State.ENGAGED or (self.state == State.PARKING and self.parking_phase == 0)
         want = 1.0 if (self.state == State.ENGAGED and not stale) else 0.0
         gain = self._update_gain(now, want) if cueing else 0.0

@@ -2,8 +2,9 @@
 and facility commands through the whole server tick — states, engage/park mover, fault
 descent, CAN link, simulated drives on the virtual bus — stepped in simulated time.
 
-For every example: every command sent is finite and inside the stroke; over every window in
-which the drives were told *enable operation* (they follow the target) the commanded lengths
+For every example (bus sends may also start failing at some tick): every command sent is finite and inside the stroke; over every window in
+which the drives were told *enable operation* (they follow the target), with every send gone
+out (a command whose frames failed never reached them), the commanded lengths
 keep the velocity, acceleration and jerk limits, measured by finite differences of what went
 on the bus; and the MCAP the run wrote reads back. In *quick stop* the drives brake on their own
 ramp (CiA 402) and ignore the target, so those windows are excluded from the v/a/j check, not
@@ -18,6 +19,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -114,7 +116,16 @@ def fault_spec(draw: st.DrawFn) -> str:
 commands = st.lists(st.tuples(st.integers(0, 600), st.sampled_from(["engage", "park", "estop", "reset"])), max_size=4)
 
 
-def run_campaign(tmp: Path, payloads: list[list[bytes]], faults: list[str], cmds: list[tuple[int, str]]) -> Server:
+def run_campaign(
+    tmp: Path,
+    payloads: list[list[bytes]],
+    faults: list[str],
+    cmds: list[tuple[int, str]],
+    send_fails_from: int | None = None,
+) -> Server:
+    """Run the server tick over ``payloads`` (per tick, the samples arriving in it) with the rig's
+    ``faults``, facility ``cmds`` at given ticks and, from tick ``send_fails_from``, every CAN
+    send failing as python-can reports it (``CanOperationError``)."""
     srv = Server(CFG, RunOptions(sim_rig=True, engage=True, log_dir=tmp, quiet=True, sim_faults=tuple(faults)))
     rig = srv.rig
     assert rig is not None
@@ -135,14 +146,18 @@ def run_campaign(tmp: Path, payloads: list[list[bytes]], faults: list[str], cmds
     send = srv.link.send
 
     def recording_send(lengths: Any, controlword: Any = CW_ENABLE_OPERATION) -> list[str]:
-        sent.append((np.array(lengths, dtype=float), controlword))
-        return send(lengths, controlword)
+        problems = send(lengths, controlword)
+        # A command whose frames did not go out never reached the drives: it breaks the window.
+        sent.append((np.array(lengths, dtype=float), controlword if not problems else None))
+        return problems
 
     srv.link.send = recording_send  # type: ignore[method-assign]
     beat(clock[0])
     rig.poll(0.0)
     for k in range(len(payloads) + 60):  # the input, then a second of nothing
         tick[0] = k
+        if k == send_fails_from:
+            srv.bus.send = _failing_send  # type: ignore[method-assign]
         clock[0] += DT
         beat(clock[0])
         current[:] = payloads[k] if k < len(payloads) else []
@@ -153,6 +168,10 @@ def run_campaign(tmp: Path, payloads: list[list[bytes]], faults: list[str], cmds
     srv.shutdown()
     srv.sent = sent  # type: ignore[attr-defined]
     return srv
+
+
+def _failing_send(msg: object, timeout: float | None = None) -> None:
+    raise can.CanOperationError("Transmit buffer full")
 
 
 def check_invariant(sent: list[tuple[np.ndarray, Any]], log: Path) -> None:
@@ -175,12 +194,17 @@ def check_invariant(sent: list[tuple[np.ndarray, Any]], log: Path) -> None:
     segments=st.lists(segment, min_size=2, max_size=8),
     faults=st.lists(fault_spec(), max_size=2),
     cmds=commands,
+    send_fails_from=st.one_of(st.none(), st.none(), st.integers(0, 600)),
 )
 def test_no_input_fault_or_command_schedule_breaks_the_safety_invariant(
-    tmp_path_factory: pytest.TempPathFactory, segments: list, faults: list[str], cmds: list
+    tmp_path_factory: pytest.TempPathFactory,
+    segments: list,
+    faults: list[str],
+    cmds: list,
+    send_fails_from: int | None,
 ) -> None:
     payloads = expand([("silence", 150, [0.0] * 6, 1.0, 0.0), *segments])  # the engage move first
-    srv = run_campaign(tmp_path_factory.mktemp("campaign"), payloads, faults, cmds)
+    srv = run_campaign(tmp_path_factory.mktemp("campaign"), payloads, faults, cmds, send_fails_from)
     check_invariant(srv.sent, srv.log_path)  # type: ignore[attr-defined]
 
 
@@ -221,3 +245,13 @@ def test_a_quick_stop_brakes_on_the_drive_ramp_and_never_leaves_the_stroke() -> 
         if start + v0 * v0 / (2 * cfg.rig.quick_stop_decel) < cfg.platform.leg_max:
             travelled = abs(d.length - start)
             assert travelled <= v0 * v0 / (2 * cfg.rig.quick_stop_decel) + abs(v0) * DT
+
+
+def test_failing_bus_sends_while_cueing_are_a_fault_with_the_reason_logged(tmp_path: Path) -> None:
+    payloads = expand([("sine", 420, [2.0, 1.0, 0.5, 0.3, 0.2, 0.1], 0.5, 0.0)])
+    srv = run_campaign(tmp_path, payloads, [], [], send_fails_from=330)
+    states = read_run(srv.log_path).topics["/server/state"]
+    faults = [m["reason"] for m in states if m["state"] == "FAULT"]
+    assert "ENGAGED" in [m["state"] for m in states]
+    assert faults and "CAN send of 0x" in faults[0] and "failed" in faults[0], faults
+    check_invariant(srv.sent, srv.log_path)  # type: ignore[attr-defined]

@@ -53,7 +53,8 @@ def test_a_restarted_publisher_counting_from_one_again_is_taken_back(tmp_path: P
     restart = next(i for i in range(1, len(seqs)) if seqs[i][0] < seqs[i - 1][0])
     after = seqs[restart:]
     assert sum(v for _, v in after) > 100, "the restarted stream was not taken"
-    assert all(v for _, v in after[:50])
+    assert not any(v for _, v in after[:2])  # two samples are not yet a stream
+    assert all(v for _, v in after[2:50])
     assert any("a new stream" in line for line in sp.lines)
     assert st is None or st["state"] == "ENGAGED"
     _lengths_in_stroke(run)

@@ -106,6 +106,7 @@ def main() -> int:
         help="run the server's loop thread at SCHED_FIFO priority PRIO (needs root/CAP_SYS_NICE)",
     )
     ap.add_argument("--load", action="store_true", help="run a busy loop beside it, loading the other core")
+    ap.add_argument("--lock-memory", action="store_true", help="the server mlockall()s its memory")
     ap.add_argument(
         "--rss-every", type=float, default=30.0, metavar="S", help="sample the server's resident memory every S s"
     )
@@ -117,6 +118,9 @@ def main() -> int:
         text = (ROOT / "config" / "link-miles.toml").read_text()
         assert "realtime_priority = 0 " in text and "rate_hz = 60.0 " in text, "link-miles.toml changed"
         text = text.replace("realtime_priority = 0 ", f"realtime_priority = {args.realtime} ")
+        if args.lock_memory:
+            assert "lock_memory = false " in text, "link-miles.toml changed"
+            text = text.replace("lock_memory = false ", "lock_memory = true ")
         config.write_text(text.replace("rate_hz = 60.0 ", f"rate_hz = {args.rate!r} "))
         server = subprocess.Popen(
             [py, "-m", "mcserver", "run", "--config", str(config), "--sim-rig", "--engage",
@@ -162,6 +166,7 @@ def main() -> int:
         "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
         "server_realtime_priority": args.realtime,
         "other_core_loaded": bool(args.load),
+        "server_memory_locked": bool(args.lock_memory),
         "server_rss_kib": rss,
         "log_records_dropped": int(timing[-1]["log_dropped"]),
         "lateness_p99_ratio_server_to_bare": float(np.percentile(lateness, 99) / np.percentile(bare_late, 99)),
