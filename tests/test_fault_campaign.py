@@ -2,11 +2,11 @@
 and facility commands through the whole server tick — states, engage/park mover, fault
 descent, CAN link, simulated drives on the virtual bus — stepped in simulated time.
 
-For every example (bus sends may also start failing at some tick): every command sent is finite and inside the stroke; over every window in
-which the drives were told *enable operation* (they follow the target), with every send gone
-out (a command whose frames failed never reached them), the commanded lengths
-keep the velocity, acceleration and jerk limits, measured by finite differences of what went
-on the bus; and the MCAP the run wrote reads back. In *quick stop* the drives brake on their own
+For every example (bus sends may also start failing at some tick): every command sent is
+finite and inside the stroke; over every window in which the drives were told *enable
+operation* (they follow the target), with every send gone out (a command whose frames failed
+never reached them), the commanded lengths keep the velocity, acceleration and jerk limits,
+measured by finite differences of what went on the bus; and the MCAP the run wrote reads back. In *quick stop* the drives brake on their own
 ramp (CiA 402) and ignore the target, so those windows are excluded from the v/a/j check, not
 from the stroke check.
 """
