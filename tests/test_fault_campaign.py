@@ -6,9 +6,9 @@ For every example (bus sends may also start failing at some tick): every command
 finite and inside the stroke; over every window in which the drives were told *enable
 operation* (they follow the target), with every send gone out (a command whose frames failed
 never reached them), the commanded lengths keep the velocity, acceleration and jerk limits,
-measured by finite differences of what went on the bus; and the MCAP the run wrote reads back. In *quick stop* the drives brake on their own
-ramp (CiA 402) and ignore the target, so those windows are excluded from the v/a/j check, not
-from the stroke check.
+measured by finite differences of what went on the bus; and the MCAP the run wrote reads
+back. In *quick stop* the drives brake on their own ramp (CiA 402) and ignore the target, so
+those windows are excluded from the v/a/j check, not from the stroke check.
 """
 
 from __future__ import annotations
