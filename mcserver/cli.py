@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from collections.abc import Sequence
 
@@ -255,6 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rc: int = args.func(args)
     except McServerError as e:
         print(f"mcserver: error: {e}", file=sys.stderr)
+        del e
+        gc.collect()  # a half-built server's objects, so the bindings see no leak at exit
         return 2
     except KeyboardInterrupt:
         print("mcserver: interrupted", file=sys.stderr)

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from . import __version__
 from .canlink import CanLink, LinkReading, open_bus
 from .config import Config, SmootherConfig, to_toml
+from .errors import McServerError
 from .guard import AircraftSample, parse_sample
 from .logwriter import LogWriter
 from .messages import AircraftInput, Message, PlatformCommand, ServerState, ServerTiming
@@ -172,6 +173,15 @@ class Server:
         self._console_thread = threading.Thread(target=self._console_writer, name="console", daemon=True)
         self._console_thread.start()
         # I/O: Zenoh, CAN (and the in-process rig), the log.
+        try:
+            self._open_io()
+        except (McServerError, ValueError):  # ValueError: a bad --sim-fault spec
+            self._abandon()
+            raise
+
+    def _open_io(self) -> None:
+        """Zenoh, CAN (and the in-process rig), the log; McServerError with one line on failure."""
+        cfg, opts, s = self.cfg, self.opts, self.cfg.server
         self.session = open_session(s.zenoh_listen, s.zenoh_connect, s.zenoh_config)
         self.zio = ZenohIO(self.session, s.platform)
         self.rig = None
@@ -202,6 +212,24 @@ class Server:
         self.writer = LogWriter(self.log_path, config_text=to_toml(cfg), metadata=meta, queue_size=s.log_queue)
         self.link.start_nodes()
         self._transition(State.STARTING, "bring-up: NMT start, CiA 402 enable sequence")
+
+    def _abandon(self) -> None:
+        """Undo a start that failed half-way: what was opened is closed and the console thread
+        (which holds this object) ends, so nothing outlives the error."""
+        rig = getattr(self, "rig", None)
+        if rig is not None:
+            rig.stop()
+            rig.bus.shutdown()
+        bus = getattr(self, "bus", None)
+        if bus is not None:
+            with contextlib.suppress(Exception):
+                bus.shutdown()
+        session = getattr(self, "session", None)
+        if session is not None:
+            with contextlib.suppress(Exception):
+                session.close()
+        self._console.put(None)
+        self._console_thread.join(timeout=2.0)
 
     # --- helpers ---------------------------------------------------------------------------
     def say(self, text: str, err: bool = False) -> None:
