@@ -216,6 +216,13 @@ class CanLink:
                     faults.append(self._name(node) + f": no TPDO for SYNC (counter {self.counter})")
                 continue
             t = answered[node]
+            if self.sent_sync and t.counter == (self.counter - 1) & 0xFF:
+                # The answer to the previous SYNC, arriving late: this SYNC's is missing (the
+                # server bridges and counts that like any missing TPDO).
+                faults.append(
+                    self._name(node) + f": no TPDO for SYNC (counter {self.counter}; a late one echoed {t.counter})"
+                )
+                continue
             if self.sent_sync and t.counter != self.counter:
                 faults.append(self._name(node) + f": counter {t.counter} does not echo {self.counter}")
             self.statuswords[i] = t.statusword

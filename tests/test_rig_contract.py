@@ -224,3 +224,30 @@ def test_measurement_noise_and_latency_are_as_configured(cfg: Config) -> None:
     assert abs(np.mean(resid)) < 5e-6
     assert np.std(resid) == pytest.approx(20e-6, rel=0.25)
     assert np.std(m - t) > 3 * np.std(resid)  # without the delay the error is much larger
+
+
+def test_an_answer_one_sync_late_counts_as_missing_not_as_a_counter_fault(cfg: Config) -> None:
+    """On a starved host (seen inside UML) a drive's TPDO for SYNC k can arrive only after SYNC
+    k+1 went out. That is a late answer — bridged and counted like a missing one — not the
+    wrong-counter fault a confused drive gets."""
+    from hw_bridge.codec import STATE_BITS, Statusword, Tpdo
+
+    c = with_overrides(cfg, can={"interface": "virtual", "channel": "late-answer"})
+    a, b = open_bus(c.can), open_bus(c.can)
+    link = CanLink(a, c.can, c.loop.dt)
+    try:
+        link.send(np.full(6, 3.0))
+        link.send(np.full(6, 3.0))  # SYNC k+1 before anyone answered SYNC k
+        sw = STATE_BITS[DriveState.OPERATION_ENABLED] | Statusword.REMOTE
+        for node in c.can.node_ids:
+            late = (link.counter - 1) & 0xFF if node == c.can.node_ids[2] else link.counter
+            can_id, data = Tpdo(int(node), int(sw), 500_000, late, 0).encode()
+            b.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        time.sleep(0.01)
+        r = link.collect()
+    finally:
+        a.shutdown()
+        b.shutdown()
+    assert not any("does not echo" in f for f in r.faults), r.faults
+    assert any("leg 3" in f and "no TPDO for SYNC" in f and "late" in f for f in r.faults), r.faults
+    assert math.isnan(r.lengths[2]) and np.all(np.isfinite(np.delete(r.lengths, 2)))
