@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv-peer/bin/python ]; then
-  python3 -m venv .venv-peer
+  [ -x .venv/bin/python ] || bash tools/bootstrap.sh   # the project's own Python first
+  .venv/bin/python -m venv .venv-peer                   # same interpreter, separate packages
   .venv-peer/bin/pip install -q --upgrade pip
   .venv-peer/bin/pip install -q -e . "basic-robotics==1.0.2"
 fi
