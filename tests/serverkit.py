@@ -134,7 +134,12 @@ def start_server(
         env=dict(os.environ, **(env or {})),
     )
     time.sleep(0.3)
-    session = open_session("", endpoint, client_config)
+    try:
+        session = open_session("", endpoint, client_config)
+    except BaseException:
+        proc.kill()  # never leave a server behind a test that could not reach it
+        proc.wait()
+        raise
     sp = ServerProcess(proc, endpoint, log_dir, platform, session)
     sp.status_sub = session.declare_subscriber(f"motion/{platform}/status", zenoh.handlers.RingChannel(1))
     return sp

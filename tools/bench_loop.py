@@ -65,9 +65,12 @@ def _sample_rss(pid: int, until: subprocess.Popen[str], every: float) -> dict[st
     samples: list[tuple[float, int]] = []
     while until.poll() is None:
         try:
-            samples.append((time.monotonic() - t0, _rss_kib(pid)))
+            kib = _rss_kib(pid)
         except OSError:
             break
+        if kib < 0:  # the server has exited (a zombie has no resident set)
+            break
+        samples.append((time.monotonic() - t0, kib))
         time.sleep(min(every, 1.0) if len(samples) < 3 else every)
     if len(samples) < 2:
         return {"samples": samples}
@@ -137,9 +140,15 @@ def main() -> int:
         load = None
         if args.load:  # a busy loop competing for the CPUs, bounded like the rest
             load = subprocess.Popen([py, "-c", BUSY, f"{args.duration + 10:g}"])
-        bare = subprocess.Popen([py, "-c", BARE, str(args.rate), str(args.duration)], stdout=subprocess.PIPE, text=True)
-        rss = _sample_rss(server.pid, bare, args.rss_every)
-        bare_out, _ = bare.communicate(timeout=120)
+        # The bare loop's result (megabytes for an hour) goes to a file, not a pipe: nobody reads
+        # a pipe while the memory sampler waits for the loop to end, and a full pipe would stall
+        # it (it did, in the first hour soak).
+        bare_file = Path(tmp) / "bare.json"
+        with bare_file.open("w") as fh:
+            bare = subprocess.Popen([py, "-c", BARE, str(args.rate), str(args.duration)], stdout=fh, text=True)
+            rss = _sample_rss(server.pid, bare, args.rss_every)
+            bare.wait(timeout=120)
+        bare_out = bare_file.read_text()
         if load is not None:
             load.kill()
             load.wait()
