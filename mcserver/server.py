@@ -193,8 +193,10 @@ class Server:
             can_cfg = replace(cfg.can, interface="virtual", channel=channel)
             self.bus = open_bus(can_cfg)
             faults = [parse_fault(f) for f in opts.sim_faults]
+            # The simulated drives are stepped by the loop itself, right after each SYNC (mock
+            # hardware in the loop, as ros2_control does): no thread to starve or to share the
+            # GIL with, and their answers are on the bus for the next tick's collect.
             self.rig = SimRig(open_bus(can_cfg), cfg, faults, initial_lengths=list(self.park))
-            self.rig.start_thread()
         else:
             self.bus = open_bus(cfg.can)
         self.link = CanLink(self.bus, cfg.can, self.dt)
@@ -419,6 +421,8 @@ class Server:
         lengths, word, status = self._commands(r, record)
         problems = self.link.send(lengths, word)
         self.last_send_t = self.clock()
+        if self.rig is not None:
+            self.rig.poll(0.0)  # the in-process drives answer this SYNC
         if problems and self.state not in (State.FAULT, State.ESTOP, State.STARTING):
             self._fault(problems[0], r, record)
         self.command_lengths = np.asarray(lengths, dtype=float)
@@ -547,8 +551,6 @@ class Server:
         signal.signal(signal.SIGINT, on_signal)
         sys.setswitchinterval(0.0005)  # let the loop thread win the GIL back quickly
         helpers = [self.writer.thread, self.zio.status_thread, self._console_thread]
-        if self.rig is not None and self.rig.thread is not None:
-            helpers.append(self.rig.thread)
         for line in realtime_setup(self.cfg, helpers):
             self.say(f"real-time: {line}")
         sc = self.cfg.server
@@ -627,7 +629,7 @@ class Server:
         except Exception as e:
             print(f"mcserver: disabling the drives failed: {e}", file=sys.stderr)
         if self.rig is not None:
-            time.sleep(0.05)
+            self.rig.poll(0.0)  # the drives take the disable
             self.rig.stop()
             self.rig.bus.shutdown()
         self.writer.put([ServerState("STOPPED", self.exit_requested or "stopped")], time.time_ns())
