@@ -164,6 +164,7 @@ def main() -> int:
 def _connect_both(a: str, b: str) -> zenoh.Session:
     """One session connected to both endpoints (no scouting, as everywhere here)."""
     conf = zenoh_config(connect=a)
+    conf.insert_json5("mode", '"peer"')  # a client would link to one of them only
     conf.insert_json5("connect/endpoints", json.dumps([a, b]))
     return zenoh.open(conf)
 

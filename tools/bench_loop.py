@@ -13,6 +13,7 @@ Reports ticks, overruns, lateness and compute percentiles from the server's own 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import subprocess
 import sys
@@ -32,14 +33,15 @@ BARE = r"""
 import sys, time, json
 period = 1.0 / float(sys.argv[1]); n = int(float(sys.argv[2]) / period)
 late = []
-nxt = time.monotonic() + period
+t0 = time.monotonic()
+nxt = t0 + period
 for _ in range(n):
     now = time.monotonic()
     if now < nxt:
         time.sleep(nxt - now)
     late.append((time.monotonic() - nxt) * 1e6)
     nxt += period
-print(json.dumps(late))
+print(json.dumps({"t0": t0, "period": period, "late_us": late}))
 """
 
 
@@ -84,6 +86,20 @@ def _sample_rss(pid: int, until: subprocess.Popen[str], every: float) -> dict[st
         "growth_kib_per_hour_second_half": slope,
         "samples": samples,
     }
+
+
+def _coinciding_stalls(timing: list[dict], bare: dict, period_us: float) -> dict[str, object]:
+    """For each server overrun (a tick that ended after the next deadline), whether the bare loop
+    — another process doing nothing but sleep — was itself more than a period late within 0.5 s
+    of it: a stall of the machine rather than of the server."""
+    late = np.array(bare["late_us"])
+    stall_t = bare["t0"] + (np.flatnonzero(late > period_us) + 1) * bare["period"]
+    over = []
+    for prev, cur in itertools.pairwise(timing):
+        if cur["overruns"] > prev["overruns"] and cur.get("start_ns"):
+            over.append(cur["start_ns"] / 1e9)
+    near = [bool(stall_t.size and np.min(np.abs(stall_t - t)) < 0.5) for t in over]
+    return {"overruns_seen": len(over), "coinciding": int(sum(near)), "times_s": over}
 
 
 def pct(a: np.ndarray) -> dict[str, float]:
@@ -160,7 +176,9 @@ def main() -> int:
     lateness = np.array([t["lateness_us"] for t in timing])
     compute = np.array([t["compute_us"] for t in timing])
     cue = [m["status"] == "ok" for m in run.topics["/platform/command"]]
-    bare_late = np.array(json.loads(bare_out))
+    bare = json.loads(bare_out)
+    bare_late = np.array(bare["late_us"])
+    coinciding = _coinciding_stalls(timing, bare, 1e6 / args.rate)
     res = {
         "command": " ".join(sys.argv),
         "duration_s": args.duration,
@@ -173,6 +191,7 @@ def main() -> int:
         "bare_loop_ticks": int(bare_late.size),
         "bare_loop_lateness_us": pct(bare_late),
         "bare_loop_late_by_more_than_a_period": int(np.sum(bare_late > 1e6 / args.rate)),
+        "server_overruns_coinciding_with_a_bare_loop_stall": coinciding,
         "server_realtime_priority": args.realtime,
         "other_core_loaded": bool(args.load),
         "server_memory_locked": bool(args.lock_memory),
