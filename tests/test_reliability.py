@@ -138,6 +138,7 @@ def test_the_server_rides_out_a_zenoh_router_restart(tmp_path: Path) -> None:
     try:
         status = client.declare_subscriber("motion/r/status", zenoh.handlers.RingChannel(1))
         pub = client.declare_publisher("motion/r/aircraft")
+        assert _wait_status(status, "PARKED", 30)  # the drives are up
         assert _command_until_ok(client, "engage", 20)["ok"] is True
         assert _wait_status(status, "ENGAGED", 25)
         router.kill()

@@ -195,6 +195,8 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
     for i in range(1, 40):  # at rest
         server.put(sample(i, [0.0, 0.0, 0.0]))
         time.sleep(0.01)
+    server.put(sample(40, [0.0, 0.0, 0.0]))  # the last good one, surely taken by a tick
+    time.sleep(0.1)
     bad = [
         b"{not json",
         b'{"seq": 50, "t": 0.5, "accel": [NaN, 0, 0], "alpha": [0, 0, 0]}',
@@ -207,7 +209,7 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
         b'{"seq": 55, "t": 0.5, "accel": [Infinity, 0, 0], "alpha": [0, 0, 0]}',
         b'{"seq": 56, "t": 0.5, "accel": "fast", "alpha": [0, 0, 0]}',  # a wrong type
         b"[1, 2, 3]",  # not an object
-        sample(39, [5.0, 0.0, 0.0]),  # seq repeating the last good one
+        sample(40, [5.0, 0.0, 0.0]),  # seq repeating the last good one
     ]
     for b in bad:
         for _ in range(3):
@@ -230,7 +232,7 @@ def test_rejected_samples_never_move_the_platform(server: ServerProcess) -> None
         "missing field 'alpha'",
         "must be a list of 3",
         "must be a JSON object",
-        "seq 39 is not after 39",
+        "seq 40 is not after 40",
     ):
         assert needle in reasons, (needle, reasons)
     cmds = [m for m in run.topics["/platform/command"] if m["status"] == "ok"]
