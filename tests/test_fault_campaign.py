@@ -129,8 +129,7 @@ def run_campaign(
     srv = Server(CFG, RunOptions(sim_rig=True, engage=True, log_dir=tmp, quiet=True, sim_faults=tuple(faults)))
     rig = srv.rig
     assert rig is not None
-    rig.stop()  # the harness steps the rig itself, in simulated time
-    rig._last_heartbeat = -1e9  # the thread's last beat was on the wall clock
+    # The server steps the rig after each SYNC; its heartbeats go by simulated time here.
     beat = rig.heartbeats
     rig.heartbeats = lambda now=None: None  # type: ignore[method-assign]
     clock = [1000.0]
@@ -153,7 +152,7 @@ def run_campaign(
 
     srv.link.send = recording_send  # type: ignore[method-assign]
     beat(clock[0])
-    rig.poll(0.0)
+    rig.poll(0.0)  # the NMT start the server sent while starting up
     for k in range(len(payloads) + 60):  # the input, then a second of nothing
         tick[0] = k
         if k == send_fails_from:
@@ -161,9 +160,8 @@ def run_campaign(
         clock[0] += DT
         beat(clock[0])
         current[:] = payloads[k] if k < len(payloads) else []
-        msgs = srv.tick(clock[0])
+        msgs = srv.tick(clock[0])  # (the drives answer its SYNC inside it)
         srv.writer.put(msgs, 1_000_000_000 + k * round(DT * 1e9))
-        rig.poll(0.0)  # the drives answer this tick's SYNC
     srv.request_exit("campaign over")
     srv.shutdown()
     srv.sent = sent  # type: ignore[attr-defined]
