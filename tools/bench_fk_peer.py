@@ -20,7 +20,6 @@ Bounded: ``--poses`` solves per method (default 300).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import warnings
@@ -32,17 +31,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchkit import emit, stats_us  # noqa: E402
+
 from mcserver.config import default_config  # noqa: E402
 from mcserver.fk18 import EighteenUnknownFK  # noqa: E402
 from mcserver.kinematics import Kinematics, rotation  # noqa: E402
 
 #: NPLATRF (z down) → the peer's frame (z up): a half turn about x.
 FLIP = np.diag([1.0, -1.0, -1.0])
-
-
-def stats(ns: list[int]) -> dict[str, float]:
-    a = np.array(ns, dtype=float) / 1000.0
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
 def pose_errors(p: np.ndarray, R: np.ndarray, q: np.ndarray) -> tuple[float, float]:
@@ -84,7 +80,7 @@ def run_peer(sp: Any, height: float, poses: np.ndarray, lengths: list[np.ndarray
         er.append(b)
         fails += not (a < 1e-3 and b < 1e-3)  # a wrong branch or no convergence
     return {
-        "time_us": stats(ns),
+        "time_us": stats_us(ns),
         "max_position_error_m": max(ep),
         "max_rotation_error": max(er),
         "failures": fails,
@@ -102,7 +98,7 @@ def run_ours(fn: Any, poses: np.ndarray, lengths: list[np.ndarray]) -> dict:
         a, b = pose_errors(got[:3], rotation(*got[3:]), q)
         ep.append(a)
         er.append(b)
-    return {"time_us": stats(ns), "max_position_error_m": max(ep), "max_rotation_error": max(er)}
+    return {"time_us": stats_us(ns), "max_position_error_m": max(ep), "max_rotation_error": max(er)}
 
 
 def main() -> int:
@@ -132,10 +128,7 @@ def main() -> int:
         res["basic_robotics_SP_FK_default_tol"]["time_us"]["median"] / ours_loose
     )
     res["ratio_peer_tight_to_ours_1e-10_median"] = res["basic_robotics_SP_FK_tight_tol"]["time_us"]["median"] / ours
-    text = json.dumps(res, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(res, args.out)
     return 0
 
 

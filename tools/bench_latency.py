@@ -41,6 +41,8 @@ import zenoh
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchkit import emit  # noqa: E402
+
 from mcserver.demo import free_port  # noqa: E402
 from mcserver.mcaplog import read_run  # noqa: E402
 from mcserver.profiles import builtin_profile  # noqa: E402
@@ -154,10 +156,7 @@ def main() -> int:
         "server_exit": server.returncode,
         "server_last_lines": out.strip().splitlines()[-2:],
     }
-    text = json.dumps(res, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(res, args.out)
     return 0 if server.returncode == 0 else 1
 
 

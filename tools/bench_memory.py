@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import gc
 import itertools
-import json
 import sys
 import tempfile
 import tracemalloc
@@ -24,6 +23,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from benchkit import emit  # noqa: E402
 
 import mcserver.mcaplog as mcaplog  # noqa: E402
 from mcserver.actuator import ServoActuators  # noqa: E402
@@ -89,10 +90,7 @@ def main() -> int:
     args = ap.parse_args()
     res = {"command": " ".join(sys.argv), "log": log_growth(args.minutes)}
     res["step"] = step_garbage(round(args.minutes * 60 * 60))
-    text = json.dumps(res, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(res, args.out)
     return 0
 
 

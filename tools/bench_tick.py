@@ -12,7 +12,6 @@ own (perf_counter_ns around every call), repeated ``--repeat`` times; medians, p
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import tempfile
@@ -24,6 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchkit import emit, stats_us  # noqa: E402
+
 from mcserver.actuator import ServoActuators  # noqa: E402
 from mcserver.config import default_config  # noqa: E402
 from mcserver.fk18 import EighteenUnknownFK  # noqa: E402
@@ -33,11 +34,6 @@ from mcserver.simulate import simulate  # noqa: E402
 from mcserver.smoother import LegSmoother  # noqa: E402
 from mcserver.specific_force import specific_force, washout_input  # noqa: E402
 from mcserver.step import MotionCore  # noqa: E402
-
-
-def stats(ns: list[int]) -> dict[str, float]:
-    a = np.array(ns, dtype=float) / 1000.0
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
 def stage_timings(repeat: int) -> dict[str, dict[str, float]]:
@@ -84,7 +80,7 @@ def stage_timings(repeat: int) -> dict[str, dict[str, float]]:
             t = lap("smoother (ruckig)", t)
             warm = probe.kinematics.forward(legs.lengths, warm).pose
             lap("forward kinematics (warm)", t)
-    return {k: stats(v) for k, v in times.items()}
+    return {k: stats_us(v) for k, v in times.items()}
 
 
 def fk_comparison(n: int) -> dict[str, object]:
@@ -105,7 +101,7 @@ def fk_comparison(n: int) -> dict[str, object]:
             got = fn(L)
             ns.append(time.perf_counter_ns() - t0)
             errs.append(float(np.max(np.abs(got - p))))
-        out[name] = {"time_us": stats(ns), "max_pose_error": max(errs)}
+        out[name] = {"time_us": stats_us(ns), "max_pose_error": max(errs)}
     a = out["newton_6_unknowns"]["time_us"]["median"]  # type: ignore[index]
     b = out["thesis_18_unknowns"]["time_us"]["median"]  # type: ignore[index]
     out["speedup_median"] = b / a
@@ -157,10 +153,7 @@ def main() -> int:
         "smoother": smoother_lag(),
         "simulate": simulate_speed(),
     }
-    text = json.dumps(res, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(res, args.out)
     return 0
 
 
